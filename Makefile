@@ -1,0 +1,41 @@
+# zipdpl: every command sets itself up. `make test` and `make demo` work on a fresh machine.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: setup test lint format lab bench demo clean
+
+# The virtual environment, from the pinned environment.txt, with zipdpl installed editable.
+$(STAMP): environment.txt pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet -r environment.txt
+	$(PY) -m pip install --quiet --no-deps -e .
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+# Lint, format check, unit tests, and every notebook under nbval, all in the fast mode.
+test: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	ZIPDPL_FAST=1 MUJOCO_GL=egl $(PY) -m pytest tests
+	ZIPDPL_FAST=1 MUJOCO_GL=egl $(PY) -m pytest --nbval-lax --nbval-cell-timeout=600 -p no:cacheprovider notebooks
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+format: $(STAMP)
+	$(VENV)/bin/ruff check --fix .
+	$(VENV)/bin/ruff format .
+
+# JupyterLab on notebooks/, listening on 127.0.0.1 only.
+lab: $(STAMP)
+	$(VENV)/bin/jupyter lab --ip=127.0.0.1 --notebook-dir=notebooks
+
+bench: $(STAMP)
+	$(PY) -m zipdpl bench model
+
+clean:
+	rm -rf $(VENV) .pytest_cache .ruff_cache out

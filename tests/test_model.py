@@ -1,0 +1,178 @@
+"""The model: shapes per variant, forward vs step, inputs used or ignored, gradients, configs."""
+
+import dataclasses
+
+import pytest
+import torch
+
+from zipdpl.model import VARIANTS, DeepPredictiveModel, ModelConfig, count_parameters, get_variant
+
+B, T = 2, 5
+
+
+def inputs(cfg, b=B, t=T, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    s = cfg.image_size
+    image = torch.rand(b, t, 3, s, s, generator=g)
+    tactile = torch.rand(b, t, 6, 4, 4, generator=g)
+    joints = torch.rand(b, t, cfg.joints, generator=g)
+    return image, tactile, joints
+
+
+def small(variant, **kw):
+    # Small sizes keep the test quick; the paper's sizes are checked in test_paper_sizes.
+    return dataclasses.replace(VARIANTS[variant], bins=50, hidden=16, **kw)
+
+
+@pytest.mark.parametrize("variant", "ABCDE")
+def test_output_shapes(variant):
+    torch.manual_seed(0)
+    cfg = small(variant)
+    model = DeepPredictiveModel(cfg)
+    out = model(*inputs(cfg))
+    assert out.image.shape == (B, T, 3, 64, 64)
+    assert out.joints.shape == (B, T, 8)
+    assert out.points.shape == (B, T, 4, 2)
+    assert out.predicted_points.shape == (B, T, 4, 2)
+    assert out.state[0].shape == (1, B, 16) and out.state[1].shape == (1, B, 16)
+    if cfg.use_tactile:
+        assert out.tactile.shape == (B, T, 6, 4, 4)
+    else:
+        assert out.tactile is None
+    if cfg.use_smt:
+        assert out.joint_logits.shape == (B, T, 8, 50)
+    else:
+        assert out.joint_logits is None
+    for name in ("image", "joints", "points", "predicted_points"):
+        v = getattr(out, name)
+        assert v.min() >= 0 and v.max() <= 1, name
+
+
+def test_variants_are_the_papers_list():
+    a, b, c, d, e = (VARIANTS[k] for k in "ABCDE")
+    assert (a.use_smt, a.use_tactile) == (False, False)
+    assert (b.use_smt, b.use_tactile) == (True, False)
+    assert (c.use_smt, c.use_tactile, c.tactile_encoder) == (False, True, "cnn")
+    assert (d.use_smt, d.use_tactile, d.tactile_encoder) == (True, True, "cnn")
+    assert (e.use_smt, e.use_tactile, e.tactile_encoder) == (True, True, "fc")
+    assert d == ModelConfig()
+    assert (d.num_points, d.bins, d.sigma, d.joints, d.image_size) == (4, 1000, 0.1, 8, 64)
+
+
+@pytest.mark.parametrize("variant", "ABCDE")
+def test_step_reproduces_forward(variant):
+    torch.manual_seed(1)
+    cfg = small(variant)
+    model = DeepPredictiveModel(cfg).eval()
+    image, tactile, joints = inputs(cfg, seed=1)
+    with torch.no_grad():
+        full = model(image, tactile, joints)
+        state = None
+        for t in range(T):
+            o = model.step(image[:, t], tactile[:, t], joints[:, t], state)
+            state = o.state
+            for name in (
+                "image",
+                "joints",
+                "points",
+                "predicted_points",
+                "tactile",
+                "joint_logits",
+            ):
+                a, b = getattr(full, name), getattr(o, name)
+                if a is None:
+                    assert b is None
+                    continue
+                torch.testing.assert_close(b, a[:, t], atol=1e-5, rtol=0, msg=f"{name} at t={t}")
+        torch.testing.assert_close(state[0], full.state[0], atol=1e-5, rtol=0)
+
+
+def test_state_matters():
+    # The recurrent state is really carried: the same frame after a different history differs.
+    torch.manual_seed(0)
+    cfg = small("D")
+    model = DeepPredictiveModel(cfg).eval()
+    image, tactile, joints = inputs(cfg)
+    with torch.no_grad():
+        fresh = model.step(image[:, 0], tactile[:, 0], joints[:, 0])
+        warm = model(image, tactile, joints).state
+        later = model.step(image[:, 0], tactile[:, 0], joints[:, 0], warm)
+    assert (fresh.joints - later.joints).abs().max() > 1e-6
+
+
+@pytest.mark.parametrize(
+    "variant,uses_tactile", [("A", False), ("B", False), ("C", True), ("D", True), ("E", True)]
+)
+def test_tactility_used_or_ignored(variant, uses_tactile):
+    torch.manual_seed(0)
+    cfg = small(variant)
+    model = DeepPredictiveModel(cfg).eval()
+    image, tactile, joints = inputs(cfg)
+    other = torch.rand_like(tactile)
+    with torch.no_grad():
+        o1, o2 = model(image, tactile, joints), model(image, other, joints)
+    diff = (o1.joints - o2.joints).abs().max().item()
+    diff_img = (o1.image - o2.image).abs().max().item()
+    if uses_tactile:
+        assert diff > 1e-6 and diff_img > 1e-7
+    else:
+        assert diff == 0 and diff_img == 0
+        assert model(image, None, joints).tactile is None
+
+
+@pytest.mark.parametrize("variant", "ABCDE")
+def test_image_and_joints_are_used(variant):
+    torch.manual_seed(0)
+    cfg = small(variant)
+    model = DeepPredictiveModel(cfg).eval()
+    image, tactile, joints = inputs(cfg)
+    with torch.no_grad():
+        base = model(image, tactile, joints).joints
+        by_image = model(torch.rand_like(image), tactile, joints).joints
+        by_joints = model(image, tactile, torch.rand_like(joints)).joints
+    assert (base - by_image).abs().max() > 1e-6
+    assert (base - by_joints).abs().max() > 1e-6
+
+
+@pytest.mark.parametrize("variant", "ABCDE")
+def test_gradients_reach_every_parameter(variant):
+    from zipdpl.losses import combined_loss
+
+    torch.manual_seed(0)
+    cfg = small(variant)
+    model = DeepPredictiveModel(cfg)
+    image, tactile, joints = inputs(cfg)
+    out = model(image, tactile, joints)
+    loss = combined_loss(out, image, tactile, joints, alpha=0.1, smt=getattr(model, "smt", None))
+    loss.total.backward()
+    for name, p in model.named_parameters():
+        assert p.grad is not None, name
+        assert p.grad.abs().sum() > 0, name
+
+
+def test_heatmap_weighting_switch():
+    torch.manual_seed(0)
+    cfg = small("D")
+    model = DeepPredictiveModel(cfg).eval()
+    off = DeepPredictiveModel(dataclasses.replace(cfg, heatmap_weighting=False)).eval()
+    off.load_state_dict(model.state_dict())
+    x = inputs(cfg)
+    with torch.no_grad():
+        assert (model(*x).image - off(*x).image).abs().max() > 1e-6
+
+
+def test_paper_sizes_and_parameter_counts():
+    counts = {v: count_parameters(DeepPredictiveModel(c)) for v, c in VARIANTS.items()}
+    # SMT's head (hidden -> 8 x 1000 logits) dominates the SMT variants.
+    smt_head = 100 * 8000 + 8000
+    assert counts["B"] - counts["A"] == smt_head - (100 * 8 + 8)
+    assert counts["D"] > counts["B"] and counts["C"] > counts["A"]
+
+
+def test_get_variant_overrides():
+    cfg = get_variant("D", num_points=8)
+    assert cfg.num_points == 8 and cfg.use_smt and cfg.use_tactile
+    assert cfg.differences() == {"num_points": 8}
+    model = DeepPredictiveModel(dataclasses.replace(cfg, bins=20, hidden=8))
+    out = model(*inputs(model.cfg, t=2))
+    assert out.points.shape == (B, 2, 8, 2)

@@ -1,0 +1,31 @@
+"""The command line: ``python -m zipdpl COMMAND ...`` (or ``zipdpl COMMAND ...``).
+
+Commands:
+  bench model    speed of the model blocks (docs/model.md)
+  bench sim      speed of the simulator (docs/simulation.md)
+  collect        record scripted demonstrations (docs/simulation.md)
+"""
+
+import sys
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(__doc__)
+        return 0
+    command, rest = argv[0], argv[1:]
+    if command == "bench":
+        from zipdpl.bench import main as run
+    elif command == "collect":
+        from zipdpl.sim.collect import main as run
+    else:
+        print(
+            f"zipdpl: unknown command {command!r}; expected one of: bench, collect", file=sys.stderr
+        )
+        return 2
+    return run(rest)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

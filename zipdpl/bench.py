@@ -1,0 +1,152 @@
+"""Benchmarks: ``python -m zipdpl bench model`` (and, once the simulator exists, ``bench sim``).
+
+``bench model`` measures, on the machine it runs on, with random inputs at the paper's sizes:
+- one training epoch of a variant (default D): 36 sequences x 200 steps in batches of 18,
+  forward + backward + Adam step, with the model's sequence ``forward`` (CNNs over all frames at
+  once, only the LSTM stepping through time);
+- the same epoch running the model step by step (``step`` inside a loop over time, backward through
+  the whole unrolled sequence), the way many spatial-attention trainers are written, and the ratio;
+- the closed-loop latency of one ``step`` (batch 1, no gradient);
+- the parameter count of every variant A-E.
+Each time is the median of ``--repeats`` runs after one warm-up. Figures go to docs/model.md.
+"""
+
+import argparse
+import json
+import platform
+import statistics
+import time
+
+import torch
+
+from zipdpl.losses import combined_loss
+from zipdpl.model import VARIANTS, DeepPredictiveModel, count_parameters
+from zipdpl.perf import keep_freed_memory
+
+
+def _random_batch(cfg, b, t, generator):
+    s = cfg.image_size
+    image = torch.rand(b, t, 3, s, s, generator=generator)
+    tactile = torch.rand(b, t, 6, 4, 4, generator=generator) if cfg.use_tactile else None
+    joints = torch.rand(b, t, cfg.joints, generator=generator)
+    return image, tactile, joints
+
+
+def _stepwise_forward(model, image, tactile, joints):
+    """The model run step by step over time, outputs stacked back into a sequence."""
+    from zipdpl.model import ModelOutput
+
+    state, outs = None, []
+    for t in range(image.shape[1]):
+        o = model.step(image[:, t], None if tactile is None else tactile[:, t], joints[:, t], state)
+        state = o.state
+        outs.append(o)
+
+    def stack(name):
+        vals = [getattr(o, name) for o in outs]
+        return None if vals[0] is None else torch.stack(vals, dim=1)
+
+    names = ("image", "tactile", "joints", "joint_logits", "points", "predicted_points")
+    return ModelOutput(**{n: stack(n) for n in names}, state=state)
+
+
+def time_epoch(variant="D", sequences=36, steps=200, batch=18, stepwise=False, seed=0):
+    """Seconds for one training epoch (forward + backward + Adam over all batches)."""
+    torch.manual_seed(seed)
+    cfg = VARIANTS[variant]
+    model = DeepPredictiveModel(cfg)
+    opt = torch.optim.Adam(model.parameters(), lr=1e-3, betas=(0.9, 0.999))
+    g = torch.Generator().manual_seed(seed)
+    batches = [_random_batch(cfg, batch, steps, g) for _ in range(max(1, sequences // batch))]
+    smt = getattr(model, "smt", None)
+    t0 = time.perf_counter()
+    for image, tactile, joints in batches:
+        if stepwise:
+            out = _stepwise_forward(model, image, tactile, joints)
+        else:
+            out = model(image, tactile, joints)
+        loss = combined_loss(out, image, tactile, joints, alpha=1e-4, smt=smt).total
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+    return time.perf_counter() - t0
+
+
+@torch.no_grad()
+def time_step(variant="D", ticks=200, seed=0):
+    """Median seconds of one closed-loop ``step`` (batch 1, no gradient)."""
+    torch.manual_seed(seed)
+    cfg = VARIANTS[variant]
+    model = DeepPredictiveModel(cfg).eval()
+    g = torch.Generator().manual_seed(seed)
+    image, tactile, joints = _random_batch(cfg, 1, ticks, g)
+    state, times = None, []
+    for t in range(ticks):
+        t0 = time.perf_counter()
+        out = model.step(
+            image[:, t], None if tactile is None else tactile[:, t], joints[:, t], state
+        )
+        state = out.state
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times[10:])
+
+
+def bench_model(variant="D", repeats=3, sequences=36, steps=200, batch=18) -> dict:
+    """All ``bench model`` figures as a dict."""
+    keep_freed_memory()  # as training does (zipdpl/perf.py)
+
+    def median_of(fn):
+        fn()  # warm-up
+        return statistics.median(fn() for _ in range(repeats))
+
+    kw = dict(variant=variant, sequences=sequences, steps=steps, batch=batch)
+    epoch = median_of(lambda: time_epoch(**kw))
+    epoch_stepwise = median_of(lambda: time_epoch(**kw, stepwise=True))
+    return {
+        "machine": f"{platform.machine()}, {torch.get_num_threads()} threads",
+        "torch": torch.__version__,
+        "variant": variant,
+        "sizes": f"{sequences} sequences x {steps} steps, batch {batch}",
+        "epoch_s": epoch,
+        "epoch_stepwise_s": epoch_stepwise,
+        "stepwise_over_forward": epoch_stepwise / epoch,
+        "step_ms": 1e3 * time_step(variant),
+        "parameters": {v: count_parameters(DeepPredictiveModel(c)) for v, c in VARIANTS.items()},
+    }
+
+
+def print_model_report(r: dict) -> None:
+    print(f"zipdpl bench model  ({r['machine']}, torch {r['torch']})")
+    print(f"  variant {r['variant']}, {r['sizes']}, forward + backward + Adam")
+    print(f"  training epoch, sequence forward : {r['epoch_s']:7.2f} s   (target <= 5 s)")
+    print(f"  training epoch, step by step     : {r['epoch_stepwise_s']:7.2f} s")
+    print(f"  step-by-step / forward           : {r['stepwise_over_forward']:7.2f} x (target >= 3)")
+    print(f"  closed-loop step (batch 1)       : {r['step_ms']:7.2f} ms  (target <= 5 ms)")
+    print("  parameters: " + ", ".join(f"{v} {n:,}" for v, n in r["parameters"].items()))
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m zipdpl bench",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("what", choices=["model", "sim"], help="what to benchmark")
+    parser.add_argument("--variant", default="D", choices=sorted(VARIANTS))
+    parser.add_argument("--repeats", type=int, default=3, help="timed runs (the median is shown)")
+    parser.add_argument("--json", help="also write the figures to this JSON file")
+    args, rest = parser.parse_known_args(argv)
+    if args.what == "sim":
+        try:
+            from zipdpl.sim import bench as sim_bench
+        except ImportError as e:
+            parser.error(f"the simulator is not available: {e}")
+        return sim_bench.main(rest)
+    if rest:
+        parser.error(f"unrecognized arguments: {' '.join(rest)}")
+    r = bench_model(args.variant, repeats=args.repeats)
+    print_model_report(r)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(r, f, indent=2)
+    return 0

@@ -1,0 +1,62 @@
+"""Input checks shared by every block: a bad input raises a ValueError that names the argument,
+what it got, and what was expected. Nothing fails silently.
+
+Plumbing, not the paper's method.
+"""
+
+import torch
+
+
+def check_tensor(name: str, x, ndim: int | None = None, shape=None, unit_range: bool = False):
+    """Check that ``x`` is a finite floating-point tensor of the expected shape.
+
+    ``shape`` is a tuple whose entries are ints (must match) or None (any size). ``unit_range``
+    additionally requires every value to lie in [0, 1], the scaling of the paper's inputs.
+    """
+    if not isinstance(x, torch.Tensor):
+        raise ValueError(f"{name}: expected a torch.Tensor, got {type(x).__name__}")
+    if not x.dtype.is_floating_point:
+        raise ValueError(f"{name}: expected a floating-point tensor (e.g. float32), got {x.dtype}")
+    if ndim is not None and x.dim() != ndim:
+        raise ValueError(
+            f"{name}: expected {ndim} dimensions {_fmt(shape)}, got shape {tuple(x.shape)}"
+        )
+    if shape is not None:
+        if x.dim() != len(shape) or any(
+            s is not None and s != d for s, d in zip(shape, x.shape, strict=True)
+        ):
+            raise ValueError(f"{name}: expected shape {_fmt(shape)}, got {tuple(x.shape)}")
+    if x.numel() == 0:
+        return x
+    lo, hi = torch.aminmax(x.detach())
+    if not (torch.isfinite(lo) and torch.isfinite(hi)):
+        raise ValueError(f"{name}: contains NaN or inf; expected finite values")
+    if unit_range and (lo < 0 or hi > 1):
+        raise ValueError(
+            f"{name}: values must be scaled to [0, 1], got range [{lo.item():.4g}, {hi.item():.4g}]"
+        )
+    return x
+
+
+def check_positive_int(name: str, value) -> int:
+    """Check that ``value`` is an int >= 1 (bins, attention points, sizes)."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{name}: expected an integer >= 1, got {value!r}")
+    return value
+
+
+def check_positive_float(name: str, value) -> float:
+    """Check that ``value`` is a finite number > 0 (sigma, temperature, widths)."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected a number > 0, got {value!r}") from None
+    if not (v > 0 and v < float("inf")):
+        raise ValueError(f"{name}: expected a finite number > 0, got {value!r}")
+    return v
+
+
+def _fmt(shape) -> str:
+    if shape is None:
+        return ""
+    return "(" + ", ".join("*" if s is None else str(s) for s in shape) + ")"

@@ -1,0 +1,22 @@
+"""The fast mode: one flag that shrinks sizes so that notebooks and commands run quickly under test.
+
+Set the environment variable ``ZIPDPL_FAST=1`` (``make test`` does) and every notebook and command
+that picks its sizes with :func:`pick` takes the small value; a learner, who has no such variable,
+gets the full sizes::
+
+    epochs = pick(full=300, fast=3)
+"""
+
+import os
+
+ENV_VAR = "ZIPDPL_FAST"
+
+
+def fast_mode() -> bool:
+    """True when ``ZIPDPL_FAST`` is set to anything but "", "0", "false" or "no"."""
+    return os.environ.get(ENV_VAR, "").strip().lower() not in ("", "0", "false", "no")
+
+
+def pick(full, fast):
+    """Return ``fast`` in the fast mode (under test), ``full`` otherwise (a learner's run)."""
+    return fast if fast_mode() else full

@@ -1,0 +1,162 @@
+"""The combined loss g and the annealed weight alpha of the attention-point term.
+
+Paper, Section III-D, "Loss Function", Eqs. (TotalLoss)-(FeatureLoss)::
+
+    g   = sum_t { g_i + g_p + g_a + alpha * g_f }
+    g_i = 1/(H_i W_i C_i) ||i^_{t+1} - i_{t+1}||^2            image prediction (MSE)
+    g_p = 1/(H_p W_p C_p) ||p^_{t+1} - p_{t+1}||^2            tactility prediction (MSE)
+    g_a = -1/(M J) sum_l sum_m S(a_{t+1})_l^m log S^(a_{t+1})_l^m   joints after SMT (cross-entropy)
+    g_f = 1/K ||f^_t - f^_{t+1}||^2                            attention points
+
+Choices, each stated where a reader would look for it:
+- g_a is a cross-entropy: the paper prints it without the minus sign. We compute log S^ from the
+  logits with log_softmax (never log(softmax), which underflows to -inf for J = 1000 bins).
+- Models without SMT (A, C) predict joint values and use the MSE 1/M ||a^_{t+1} - a_{t+1}||^2.
+- g_f compares the *predicted* attention points for t+1 (the decoder's input, from the LSTM at t)
+  with the *encoder's* attention points at t+1; neither side is detached, so the loss pulls the
+  prediction toward the next points and the encoder toward predictable points. K counts coordinates
+  (the paper: K = 2 x 4), so 1/K ||.||^2 is the mean over the coordinates.
+- The paper sums over t; we average over t and over the batch. The two differ by the constant T,
+  which Adam's step is (up to its epsilon) invariant to, and the mean keeps the figures readable.
+
+``AlphaSchedule`` gives alpha per *epoch*: alpha = 1e-4 at epoch 0, 0.1 from epoch 1000 on,
+raised in 10 equal steps on a log scale in between (x 10^(3/10), about x 2, every 100 epochs).
+It counts epochs, not batches: a schedule driven by per-batch calls ends several times too early.
+"""
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+
+from zipdpl.checks import check_positive_float, check_positive_int
+
+
+@dataclass
+class LossTerms:
+    """The terms of g for one batch (scalars), and their weighted total."""
+
+    image: torch.Tensor
+    """g_i, the image prediction error."""
+    tactile: torch.Tensor | None
+    """g_p, the tactility prediction error; None for variants without tactility."""
+    joints: torch.Tensor
+    """g_a (cross-entropy over SMT bins) or, without SMT, the MSE of the joint values."""
+    points: torch.Tensor
+    """g_f, the attention-point term (before the weight alpha)."""
+    total: torch.Tensor
+    """g = g_i + g_p + g_a + alpha * g_f."""
+
+    def as_dict(self) -> dict:
+        """Plain floats, for logs and progress bars (None terms left out)."""
+        return {k: float(v.detach()) for k, v in vars(self).items() if v is not None}
+
+
+# --- the paper's loss terms -------------------------------------------------------------------
+
+
+def image_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Eq. (ImgLoss): the squared error, averaged over H_i x W_i x C_i, batch and time."""
+    return F.mse_loss(pred, target)
+
+
+def tactile_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Eq. (TacLoss): the squared error, averaged over H_p x W_p x C_p, batch and time."""
+    return F.mse_loss(pred, target)
+
+
+def smt_joint_loss(logits: torch.Tensor, target_probs: torch.Tensor) -> torch.Tensor:
+    """Eq. (AngleLoss) with its minus sign: -1/(M J) sum S(a) log S^(a), averaged over batch, time.
+
+    logits (..., M, J) of the predicted joints; target_probs (..., M, J) = S(a_{t+1}) from
+    ``SoftmaxTransform.encode``.
+    """
+    m, j = logits.shape[-2:]
+    # F.cross_entropy with probability targets is -sum_m S^m log_softmax(logits)^m, fused; its mean
+    # is over the (batch, time, joint) rows, so dividing by J gives the paper's 1/(M J) sum.
+    ce = F.cross_entropy(logits.reshape(-1, j), target_probs.reshape(-1, j))
+    return ce / j
+
+
+def joint_mse_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Joints as values (models without SMT): 1/M ||a^ - a||^2, averaged over batch and time."""
+    return F.mse_loss(pred, target)
+
+
+def point_loss(predicted_points: torch.Tensor, next_points: torch.Tensor) -> torch.Tensor:
+    """Eq. (FeatureLoss): 1/K ||f^_{t+1} - f_{t+1}||^2 with K the number of coordinates."""
+    return F.mse_loss(predicted_points, next_points)
+
+
+def combined_loss(out, image, tactile, joints, alpha: float, smt=None) -> LossTerms:
+    """Eq. (TotalLoss) for one batch of sequences under next-step prediction.
+
+    ``out`` is ``DeepPredictiveModel.forward(image, tactile, joints)`` over the whole sequence
+    (B, T, ...): its predictions at t = 0 .. T-2 are compared with the inputs at t+1 = 1 .. T-1.
+    ``smt`` is the model's ``SoftmaxTransform`` (``model.smt``) for the SMT variants.
+    """
+    if image.shape[1] < 2:
+        raise ValueError(
+            f"image: expected sequences of T >= 2 steps, got shape {tuple(image.shape)}"
+        )
+    alpha = float(alpha)
+    if not (alpha >= 0 and alpha < float("inf")):
+        raise ValueError(f"alpha: expected a finite number >= 0, got {alpha!r}")
+
+    g_i = image_loss(out.image[:, :-1], image[:, 1:])
+    g_p = None
+    if out.tactile is not None:
+        if tactile is None:
+            raise ValueError(
+                "tactile: the model predicted tactility; expected the target, got None"
+            )
+        g_p = tactile_loss(out.tactile[:, :-1], tactile[:, 1:])
+    if out.joint_logits is not None:
+        if smt is None:
+            raise ValueError("smt: the model uses SMT; pass its SoftmaxTransform (model.smt)")
+        with torch.no_grad():
+            target = smt.encode(joints[:, 1:])  # (B, T-1, M, J) = S(a_{t+1})
+        g_a = smt_joint_loss(out.joint_logits[:, :-1], target)
+    else:
+        g_a = joint_mse_loss(out.joints[:, :-1], joints[:, 1:])
+    g_f = point_loss(out.predicted_points[:, :-1], out.points[:, 1:])
+
+    total = g_i + g_a + alpha * g_f
+    if g_p is not None:
+        total = total + g_p
+    return LossTerms(image=g_i, tactile=g_p, joints=g_a, points=g_f, total=total)
+
+
+# --- the annealed weight alpha ----------------------------------------------------------------
+
+
+class AlphaSchedule:
+    """alpha per epoch: ``start`` at epoch 0, ``end`` from ``end_epoch`` on, raised in ``steps``
+    equal steps on a log scale in between (the paper: 1e-4 at epoch 0, 0.1 after epoch 1000).
+
+    ``AlphaSchedule()(epoch)`` with the paper's numbers; a shorter run scales the ramp with
+    ``end_epoch`` (e.g. ``AlphaSchedule(end_epoch=epochs // 10)`` keeps the paper's proportion of
+    1000 in 10,000 epochs).
+    """
+
+    def __init__(
+        self, start: float = 1e-4, end: float = 0.1, end_epoch: int = 1000, steps: int = 10
+    ):
+        self.start = check_positive_float("start", start)
+        self.end = check_positive_float("end", end)
+        self.end_epoch = check_positive_int("end_epoch", end_epoch)
+        self.steps = check_positive_int("steps", steps)
+
+    def __repr__(self) -> str:
+        return (
+            f"AlphaSchedule(start={self.start}, end={self.end}, "
+            f"end_epoch={self.end_epoch}, steps={self.steps})"
+        )
+
+    def __call__(self, epoch: int) -> float:
+        if isinstance(epoch, bool) or not isinstance(epoch, int) or epoch < 0:
+            raise ValueError(f"epoch: expected an integer >= 0, got {epoch!r}")
+        if epoch >= self.end_epoch:
+            return self.end
+        level = (epoch * self.steps) // self.end_epoch  # 0 .. steps-1
+        return self.start * (self.end / self.start) ** (level / self.steps)

@@ -1,0 +1,286 @@
+"""The deep predictive learning model: vision, tactility and joints at t -> their prediction at t+1.
+
+Paper, Section III (Fig. "model architecture"). At time t the model takes the camera image i_t,
+the tactility p_t and the joint angles a_t, all scaled to [0, 1], and predicts i_{t+1}, p_{t+1}
+and the joints at t+1 (through the softmax transformation S, or as values without it):
+
+    image (3,64,64) --CNN--> trunk --conv--> attention maps --soft argmax--> attention points f_t
+                                    \\--conv--> image feature maps ...............................
+    tactility (6,4,4) --tactile CNN (or FC)--> tactile features                                 :
+    [f_t, a_t, tactile features] --LSTM--> h_t --FC--> predicted attention points f^_{t+1}      :
+                                                 \\-FC--> joint logits (M x J, SMT) or joints      :
+                                                 \\-FC--> tactile features --decoder--> p^_{t+1}  :
+    heatmaps(f^_{t+1}) x image feature maps <..................................................:
+        --transposed CNN--> i^_{t+1}
+
+The five models of the paper's Evaluation are ``VARIANTS["A"]`` .. ``VARIANTS["E"]``: configs that
+switch SMT and tactility (and the tactile encoder) on and off. ``docs/model.md`` explains the sizes
+chosen for the CPU and gives the measured speed (``python -m zipdpl bench model``).
+
+Two entry points that agree (a test checks it to 1e-5):
+- ``model(image, tactile, joints)`` over whole sequences (B, T, ...), for training: the CNNs run
+  over all B*T frames at once and only the LSTM steps through time;
+- ``model.step(image_t, tactile_t, joints_t, state)`` for one time step with a carried state,
+  for closed-loop control at 20 Hz.
+"""
+
+from dataclasses import dataclass, fields, replace
+
+import torch
+from torch import nn
+
+from zipdpl.attention import SpatialSoftArgmax, heatmap
+from zipdpl.checks import check_positive_float, check_positive_int, check_tensor
+from zipdpl.smt import SoftmaxTransform
+from zipdpl.tactile import CHANNELS, COLS, ROWS, make_tactile_decoder, make_tactile_encoder
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Sizes and switches of ``DeepPredictiveModel``; defaults are the paper's model D."""
+
+    image_size: int = 64
+    """H_i = W_i: the camera image is image_size x image_size x 3 (the paper: 64)."""
+    num_points: int = 4
+    """Number of attention points (the paper: four points, K = 2 x 4 coordinates)."""
+    joints: int = 8
+    """M, joint angles: 7 arm joints + the gripper (the paper: M = 8)."""
+    hidden: int = 100
+    """Size of the LSTM's state (the recurrent block)."""
+    conv_channels: tuple = (8, 16)
+    """Channels of the image CNN's two stride-2 convolutions (64 -> 32 -> 16); docs/model.md."""
+    temperature: float = 0.05
+    """Soft argmax temperature: smaller is closer to a hard argmax."""
+    heatmap_width: float = 0.05
+    """Standard deviation of the heatmaps around predicted points, in image units."""
+    heatmap_weighting: bool = True
+    """Weight the image feature maps by heatmaps of the predicted points (False: use them as is)."""
+    use_smt: bool = True
+    """Predict joints through the softmax transformation (else as values with an MSE loss)."""
+    bins: int = 1000
+    """J, SMT neurons per joint (the paper: 1000)."""
+    sigma: float = 0.1
+    """SMT's sigma, which divides the squared distance (the paper: 0.1)."""
+    use_tactile: bool = True
+    """Take and predict tactility (without it the model neither takes nor predicts it)."""
+    tactile_encoder: str = "cnn"
+    """"cnn" (model D) or "fc" (model E): how tactile features are extracted."""
+    tactile_features: int = 16
+    """Size of the tactile feature vector fed to the LSTM."""
+
+    def __post_init__(self):
+        for name in ("image_size", "num_points", "joints", "hidden", "bins", "tactile_features"):
+            check_positive_int(name, getattr(self, name))
+        if self.bins < 2:
+            raise ValueError(f"bins: expected an integer >= 2, got {self.bins!r}")
+        if self.image_size % 4:
+            raise ValueError(f"image_size: expected a multiple of 4, got {self.image_size!r}")
+        if len(self.conv_channels) != 2:
+            raise ValueError(f"conv_channels: expected two ints, got {self.conv_channels!r}")
+        for c in self.conv_channels:
+            check_positive_int("conv_channels", c)
+        for name in ("temperature", "heatmap_width", "sigma"):
+            check_positive_float(name, getattr(self, name))
+        if self.tactile_encoder not in ("cnn", "fc"):
+            raise ValueError(
+                f"tactile_encoder: expected 'cnn' or 'fc', got {self.tactile_encoder!r}"
+            )
+
+    def differences(self) -> dict:
+        """The fields that differ from the defaults (model D), for printing a variant."""
+        base = ModelConfig()
+        return {
+            f.name: getattr(self, f.name)
+            for f in fields(self)
+            if getattr(self, f.name) != getattr(base, f.name)
+        }
+
+
+# The paper's Evaluation, models (A)-(E).
+VARIANTS: dict[str, ModelConfig] = {
+    "A": ModelConfig(use_smt=False, use_tactile=False),  # base: the 2021 spatial-attention model
+    "B": ModelConfig(use_smt=True, use_tactile=False),  # with SMT, without tactility
+    "C": ModelConfig(use_smt=False, use_tactile=True),  # with tactility (CNN), without SMT
+    "D": ModelConfig(use_smt=True, use_tactile=True, tactile_encoder="cnn"),  # ours
+    "E": ModelConfig(use_smt=True, use_tactile=True, tactile_encoder="fc"),  # tactility via FC
+}
+
+
+def get_variant(name: str, **overrides) -> ModelConfig:
+    """``VARIANTS[name]`` with any field overridden, e.g. ``get_variant("D", num_points=8)``."""
+    if name not in VARIANTS:
+        raise ValueError(f"variant: expected one of {sorted(VARIANTS)}, got {name!r}")
+    return replace(VARIANTS[name], **overrides)
+
+
+@dataclass
+class ModelOutput:
+    """Predictions for t+1 from inputs at t. Shapes for ``forward``; ``step`` drops the T axis."""
+
+    image: torch.Tensor
+    """(B, T, 3, H, W) predicted image at t+1, in [0, 1]."""
+    tactile: torch.Tensor | None
+    """(B, T, 6, 4, 4) predicted tactility at t+1, in [0, 1]; None without tactility."""
+    joints: torch.Tensor
+    """(B, T, M) predicted joints at t+1 in [0, 1] (SMT-decoded where SMT is on)."""
+    joint_logits: torch.Tensor | None
+    """(B, T, M, J) logits over SMT bins where SMT is on, else None."""
+    points: torch.Tensor
+    """(B, T, K, 2) attention points of the encoder at t, (x, y) in image units."""
+    predicted_points: torch.Tensor
+    """(B, T, K, 2) predicted attention points for t+1."""
+    state: tuple
+    """The LSTM state (h, c), each (1, B, hidden), after the last step."""
+
+
+class DeepPredictiveModel(nn.Module):
+    """The paper's model and its ablations, selected by ``ModelConfig`` (see ``VARIANTS``)."""
+
+    def __init__(self, cfg: ModelConfig | None = None):
+        super().__init__()
+        cfg = ModelConfig() if cfg is None else cfg
+        if not isinstance(cfg, ModelConfig):
+            raise ValueError(f"cfg: expected a ModelConfig, got {type(cfg).__name__}")
+        self.cfg = cfg
+        k, c1, c2 = cfg.num_points, *cfg.conv_channels
+        self.feature_size = cfg.image_size // 4  # 64 -> 16 after two stride-2 convolutions
+
+        # --- image feature extraction + attention point extraction (paper: CNN + soft argmax) ---
+        conv1 = nn.Conv2d(3, c1, 4, stride=2, padding=1)  # (N, c1, 32, 32)
+        conv2 = nn.Conv2d(c1, c2, 4, stride=2, padding=1)  # (N, c2, 16, 16)
+        self.trunk = nn.Sequential(conv1, nn.ReLU(inplace=True), conv2, nn.ReLU(inplace=True))
+        # One convolution gives both the K attention maps (for soft argmax) and the K image
+        # feature maps (weighted by heatmaps for the image prediction): (N, 2K, 16, 16).
+        self.maps = nn.Conv2d(c2, 2 * k, 3, padding=1)
+        self.soft_argmax = SpatialSoftArgmax(
+            cfg.temperature,
+            image_size=(cfg.image_size, cfg.image_size),
+            layers=[conv1, conv2, self.maps],
+        )
+
+        # --- tactility data processing (paper: CNN; model E: FC) ---
+        if cfg.use_tactile:
+            self.tactile_encoder = make_tactile_encoder(cfg.tactile_encoder, cfg.tactile_features)
+            self.tactile_decoder = make_tactile_decoder(cfg.tactile_encoder, cfg.tactile_features)
+            self.tactile_head = nn.Linear(cfg.hidden, cfg.tactile_features)
+
+        # --- recurrent block (LSTM) and prediction heads ---
+        n_in = 2 * k + cfg.joints + (cfg.tactile_features if cfg.use_tactile else 0)
+        self.lstm = nn.LSTM(n_in, cfg.hidden, batch_first=True)
+        self.points_head = nn.Linear(cfg.hidden, 2 * k)
+        if cfg.use_smt:
+            self.smt = SoftmaxTransform(cfg.bins, cfg.sigma)
+            self.joint_head = nn.Linear(cfg.hidden, cfg.joints * cfg.bins)  # J logits per joint
+        else:
+            self.joint_head = nn.Linear(cfg.hidden, cfg.joints)
+
+        # --- image prediction (paper: heatmaps x feature maps -> transposed CNN) ---
+        self.image_decoder = nn.Sequential(
+            nn.ConvTranspose2d(k, c2, 4, stride=2, padding=1),  # (N, c2, 32, 32)
+            nn.ReLU(inplace=True),
+            nn.ConvTranspose2d(c2, 3, 4, stride=2, padding=1),  # (N, 3, 64, 64)
+            nn.Sigmoid(),
+        )
+        # Plumbing: NHWC ("channels last") layout makes these small-channel convolutions about
+        # 1.5-2x faster on CPU (docs/model.md); the layout changes no result.
+        self.to(memory_format=torch.channels_last)
+
+    # ------------------------------------------------------------------------------------------
+    def initial_state(self, batch: int, device=None) -> tuple:
+        """A zero LSTM state (h, c) for ``batch`` sequences."""
+        z = torch.zeros(1, batch, self.cfg.hidden, device=device)
+        return (z, z.clone())
+
+    def forward(self, image, tactile, joints, state=None) -> ModelOutput:
+        """Whole sequences: image (B,T,3,H,W), tactile (B,T,6,4,4) or None, joints (B,T,M)."""
+        b, t = self._check_inputs(image, tactile, joints, sequence=True)
+        return self._run(image, tactile, joints, state, b, t)
+
+    def step(self, image, tactile, joints, state=None) -> ModelOutput:
+        """One time step: image (B,3,H,W), tactile (B,6,4,4) or None, joints (B,M); carried state.
+
+        Returns the same fields as ``forward`` without the T axis; pass ``out.state`` back in.
+        """
+        b, _ = self._check_inputs(image, tactile, joints, sequence=False)
+        tactile = tactile.unsqueeze(1) if tactile is not None else None
+        out = self._run(image.unsqueeze(1), tactile, joints.unsqueeze(1), state, b, 1)
+        for f in ("image", "tactile", "joints", "joint_logits", "points", "predicted_points"):
+            v = getattr(out, f)
+            setattr(out, f, None if v is None else v.squeeze(1))
+        return out
+
+    # --- the paper's method, over (B, T) at once ----------------------------------------------
+    def _run(self, image, tactile, joints, state, b, t) -> ModelOutput:
+        cfg, n, k = self.cfg, b * t, self.cfg.num_points
+        s = cfg.image_size
+
+        # Point-based attention: CNN feature maps -> soft argmax -> attention points.
+        frames = image.reshape(n, 3, s, s).contiguous(memory_format=torch.channels_last)
+        trunk = self.trunk(frames)  # (N, c2, 16, 16), N = B*T
+        # .contiguous(): default layout from here to the decoder (see the note on layouts below).
+        maps = self.maps(trunk).contiguous()  # (N, 2K, 16, 16)
+        attention_maps, features = maps[:, :k], maps[:, k:]  # (N, K, 16, 16) each
+        points = self.soft_argmax(attention_maps)  # (N, K, 2)
+
+        # Recurrent block: [points, joints, tactile features] at t -> hidden state h_t.
+        lstm_in = [points.reshape(b, t, 2 * k), joints]  # (B, T, 2K), (B, T, M)
+        if cfg.use_tactile:
+            tac = self.tactile_encoder(tactile.reshape(n, CHANNELS, ROWS, COLS))  # (N, D_p)
+            lstm_in.append(tac.reshape(b, t, -1))  # (B, T, D_p)
+        h, state = self.lstm(torch.cat(lstm_in, dim=-1), state)  # h: (B, T, hidden)
+
+        # Heads: predicted attention points, joints, tactile features for t+1.
+        predicted_points = torch.sigmoid(self.points_head(h)).reshape(b, t, k, 2)  # (B, T, K, 2)
+        if cfg.use_smt:
+            joint_logits = self.joint_head(h).reshape(b, t, cfg.joints, cfg.bins)  # (B,T,M,J)
+            pred_joints = self.smt.decode(torch.softmax(joint_logits, dim=-1))  # (B, T, M)
+        else:
+            joint_logits = None
+            pred_joints = torch.sigmoid(self.joint_head(h))  # (B, T, M)
+        pred_tactile = None
+        if cfg.use_tactile:
+            z = torch.tanh(self.tactile_head(h)).reshape(n, -1)  # (N, D_p)
+            pred_tactile = self.tactile_decoder(z).reshape(b, t, CHANNELS, ROWS, COLS)
+
+        # Image prediction: heatmaps of the predicted points weight the encoder's feature maps.
+        if cfg.heatmap_weighting:
+            maps = heatmap(predicted_points.reshape(n, k, 2), self.feature_size, cfg.heatmap_width)
+            features = features * maps  # (N, K, 16, 16)
+        features = features.contiguous(memory_format=torch.channels_last)
+        pred_image = self.image_decoder(features).contiguous()  # (N, 3, H, W)
+        pred_image = pred_image.reshape(b, t, 3, s, s)  # (B, T, 3, H, W)
+        # A note on layouts (plumbing): the convolutions run on channels-last tensors, everything
+        # else on the default layout. Each switch is an explicit .contiguous(...), whose backward
+        # converts the gradient too, so that no convolution meets a gradient in the other layout
+        # (which costs it 2-3x). docs/model.md has the measurements.
+
+        return ModelOutput(
+            image=pred_image,
+            tactile=pred_tactile,
+            joints=pred_joints,
+            joint_logits=joint_logits,
+            points=points.reshape(b, t, k, 2),
+            predicted_points=predicted_points,
+            state=state,
+        )
+
+    # --- plumbing: input checks ---------------------------------------------------------------
+    def _check_inputs(self, image, tactile, joints, sequence: bool):
+        cfg, s = self.cfg, self.cfg.image_size
+        lead = (None, None) if sequence else (None,)
+        check_tensor("image", image, shape=(*lead, 3, s, s), unit_range=True)
+        bt = tuple(image.shape[: len(lead)])
+        check_tensor("joints", joints, shape=(*bt, cfg.joints), unit_range=True)
+        if cfg.use_tactile:
+            if tactile is None:
+                raise ValueError(
+                    "tactile: this variant uses tactility (use_tactile=True); expected a tensor "
+                    f"of shape {(*bt, CHANNELS, ROWS, COLS)}, got None"
+                )
+            check_tensor("tactile", tactile, shape=(*bt, CHANNELS, ROWS, COLS), unit_range=True)
+        return bt if sequence else (bt[0], 1)
+
+
+def count_parameters(model: nn.Module) -> int:
+    """Number of trainable parameters."""
+    return sum(p.numel() for p in model.parameters() if p.requires_grad)

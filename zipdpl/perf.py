@@ -1,0 +1,38 @@
+"""CPU speed settings for training. Plumbing, not the paper's method.
+
+A training batch at the paper's sizes (18 sequences x 200 steps of 64x64 images) makes activations
+of ~180 MB each. glibc's malloc hands allocations that large straight to the operating system
+(mmap) and gives them back on free, so every forward and backward pass faults ~45,000 fresh pages
+per tensor back in, and zeroes them. On this project's 2-core machine that doubled the epoch time.
+``keep_freed_memory()`` tells malloc to serve every allocation from its heap and keep what is freed,
+so the next batch reuses the same memory. It changes no result, only where memory comes from.
+"""
+
+import ctypes
+import ctypes.util
+import sys
+
+_M_TRIM_THRESHOLD = -1  # mallopt parameters from glibc's malloc.h
+_M_MMAP_MAX = -4
+_done = False
+
+
+def keep_freed_memory() -> bool:
+    """On Linux with glibc, keep freed memory for reuse (see the module docstring).
+
+    Returns True if the setting took effect; elsewhere (macOS, Windows, musl) it does nothing.
+    Idempotent and process-wide; the price is that the process keeps its peak memory.
+    """
+    global _done
+    if _done:
+        return True
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return False
+    ok = mallopt(_M_MMAP_MAX, 0) == 1 and mallopt(_M_TRIM_THRESHOLD, 2**31 - 1) == 1
+    _done = ok
+    return ok
