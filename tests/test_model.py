@@ -176,3 +176,14 @@ def test_get_variant_overrides():
     model = DeepPredictiveModel(dataclasses.replace(cfg, bins=20, hidden=8))
     out = model(*inputs(model.cfg, t=2))
     assert out.points.shape == (B, 2, 8, 2)
+
+
+def test_attention_points_and_heatmaps_share_one_grid():
+    # The soft argmax places the 16x16 cells by receptive fields; heatmaps assume (u + 0.5) / 16.
+    # With the model's 4x4/2 and 3x3/1 convolutions the two must coincide exactly, or predicted
+    # points and heatmaps would be offset from the attention points on the image.
+    model = DeepPredictiveModel(small("D"))
+    xs, ys = model.soft_argmax.grid(model.feature_size, model.feature_size)
+    grid = (torch.arange(16, dtype=torch.float32) + 0.5) / 16
+    torch.testing.assert_close(xs, grid)
+    torch.testing.assert_close(ys, grid)

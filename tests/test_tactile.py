@@ -46,3 +46,12 @@ def test_cnn_responds_to_position_of_contact():
     right = torch.zeros(1, 6, 4, 4)
     right[0, 0, 1:3, 3] = 1.0
     assert (enc(left) - enc(right)).abs().max() > 1e-4
+
+
+def test_cnn_stride_option():
+    torch.manual_seed(0)
+    fine = TactileCNNEncoder(stride=1)
+    assert fine.fc.in_features == 32 * 16  # all 4x4 positions kept
+    assert fine(torch.rand(2, 6, 4, 4)).shape == (2, 16)
+    with pytest.raises(ValueError, match="stride: expected 1 or 2, got 3"):
+        TactileCNNEncoder(stride=3)

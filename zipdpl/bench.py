@@ -74,6 +74,7 @@ def time_epoch(variant="D", sequences=36, steps=200, batch=18, stepwise=False, s
 
 @torch.no_grad()
 def time_step(variant="D", ticks=200, seed=0):
+    # ticks: a 10-s trial at 20 Hz; the first 10 are left out of the median as warm-up
     """Median seconds of one closed-loop ``step`` (batch 1, no gradient)."""
     torch.manual_seed(seed)
     cfg = VARIANTS[variant]
@@ -134,6 +135,9 @@ def main(argv=None) -> int:
     parser.add_argument("what", choices=["model", "sim"], help="what to benchmark")
     parser.add_argument("--variant", default="D", choices=sorted(VARIANTS))
     parser.add_argument("--repeats", type=int, default=3, help="timed runs (the median is shown)")
+    parser.add_argument("--sequences", type=int, default=36, help="sequences per epoch")
+    parser.add_argument("--steps", type=int, default=200, help="time steps per sequence")
+    parser.add_argument("--batch", type=int, default=18, help="sequences per batch")
     parser.add_argument("--json", help="also write the figures to this JSON file")
     args, rest = parser.parse_known_args(argv)
     if args.what == "sim":
@@ -144,7 +148,13 @@ def main(argv=None) -> int:
         return sim_bench.main(rest)
     if rest:
         parser.error(f"unrecognized arguments: {' '.join(rest)}")
-    r = bench_model(args.variant, repeats=args.repeats)
+    r = bench_model(
+        args.variant,
+        repeats=args.repeats,
+        sequences=args.sequences,
+        steps=args.steps,
+        batch=args.batch,
+    )
     print_model_report(r)
     if args.json:
         with open(args.json, "w") as f:

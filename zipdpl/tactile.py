@@ -9,8 +9,8 @@ A CNN's weights are shared over taxel positions, which makes its features robust
 shifting between the fingers; the paper notes that a smaller stride raises the sensitivity to such
 shifts. Notebook 03 measures both encoders' feature change under a one-taxel shift.
 
-Both encoders end with the same linear layer to ``features`` numbers, so models D and E differ only
-in the front end that the paper compares. Decoders mirror them and end in a sigmoid, for the
+Both encoders end in a linear layer to the same number of ``features`` (then a tanh), so models D
+and E differ only in the front end that the paper compares. Decoders mirror them and end in a sigmoid, for the
 prediction of the tactility at t+1 in [0, 1].
 """
 
@@ -52,17 +52,24 @@ def from_channels(channels: torch.Tensor) -> torch.Tensor:
 
 
 class TactileCNNEncoder(nn.Module):
-    """(N, 6, 4, 4) -> (N, features): two 3x3 convolutions (the second with stride 2) + linear."""
+    """(N, 6, 4, 4) -> (N, features): two 3x3 convolutions (the second with ``stride``) + linear.
 
-    def __init__(self, features: int = 16, channels: int = 16):
+    ``stride`` 2 (the default) pools the 4x4 taxels to 2x2 cells; 1 keeps all 16 positions, the
+    paper's way to raise the sensitivity to where the contact is.
+    """
+
+    def __init__(self, features: int = 16, channels: int = 16, stride: int = 2):
         super().__init__()
+        if stride not in (1, 2):
+            raise ValueError(f"stride: expected 1 or 2, got {stride!r}")
+        cells = (ROWS // stride) * (COLS // stride)  # 4 cells at stride 2, 16 at stride 1
         self.conv = nn.Sequential(
             nn.Conv2d(CHANNELS, channels, 3, stride=1, padding=1),  # (N, c, 4, 4)
             nn.ReLU(),
-            nn.Conv2d(channels, 2 * channels, 3, stride=2, padding=1),  # (N, 2c, 2, 2)
+            nn.Conv2d(channels, 2 * channels, 3, stride=stride, padding=1),  # (N, 2c, 2, 2) at 2
             nn.ReLU(),
         )
-        self.fc = nn.Linear(2 * channels * 2 * 2, features)
+        self.fc = nn.Linear(2 * channels * cells, features)
 
     def forward(self, p: torch.Tensor) -> torch.Tensor:
         return torch.tanh(self.fc(self.conv(p).flatten(1)))  # (N, features)

@@ -1,0 +1,73 @@
+"""The check of notebook 02's exercise: the solution passes it, plausible wrong answers fail."""
+
+import torch
+from solutions import attention as solutions
+
+from zipdpl.exercises.attention import check_soft_argmax
+
+
+def _soft_argmax_on_grid(maps, temperature, xs, ys):
+    k, h, w = maps.shape
+    weights = torch.softmax(maps.reshape(k, h * w) / temperature, -1).reshape(k, h, w)
+    return torch.stack([(weights.sum(1) * xs).sum(-1), (weights.sum(2) * ys).sum(-1)], -1)
+
+
+def test_solution_passes(capsys):
+    assert check_soft_argmax(solutions.soft_argmax)
+    assert "[PASS]" in capsys.readouterr().out
+
+
+def test_stub_is_not_done_yet(capsys):
+    def stub(maps, temperature):
+        raise NotImplementedError
+
+    assert not check_soft_argmax(stub)
+    assert "not done yet" in capsys.readouterr().out
+
+
+def test_swapped_xy_fails(capsys):
+    def yx(maps, temperature):
+        return solutions.soft_argmax(maps, temperature).flip(-1)
+
+    assert not check_soft_argmax(yx)
+    assert "(y, x)" in capsys.readouterr().out
+
+
+def test_off_by_half_a_pixel_fails(capsys):
+    def corner_grid(maps, temperature):
+        _, h, w = maps.shape
+        xs = torch.arange(w, dtype=maps.dtype) / w
+        ys = torch.arange(h, dtype=maps.dtype) / h
+        return _soft_argmax_on_grid(maps, temperature, xs, ys)
+
+    assert not check_soft_argmax(corner_grid)
+    assert "half a pixel" in capsys.readouterr().out
+
+
+def test_linspace_grid_fails(capsys):
+    def linspace_grid(maps, temperature):
+        _, h, w = maps.shape
+        xs = torch.linspace(0, 1, w, dtype=maps.dtype)
+        ys = torch.linspace(0, 1, h, dtype=maps.dtype)
+        return _soft_argmax_on_grid(maps, temperature, xs, ys)
+
+    assert not check_soft_argmax(linspace_grid)
+    assert "u / (W - 1)" in capsys.readouterr().out
+
+
+def test_temperature_ignored_fails():
+    def no_temperature(maps, temperature):
+        return solutions.soft_argmax(maps, 1.0)
+
+    assert not check_soft_argmax(no_temperature)
+
+
+def test_hard_argmax_fails():
+    # A hard argmax agrees on one-hot maps at low temperature, not on random maps at temperature 1.
+    def hard(maps, temperature):
+        k, h, w = maps.shape
+        i = maps.reshape(k, -1).argmax(-1)
+        v, u = i // w, i % w
+        return torch.stack([(u + 0.5) / w, (v + 0.5) / h], -1).to(maps.dtype)
+
+    assert not check_soft_argmax(hard)
