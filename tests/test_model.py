@@ -187,3 +187,17 @@ def test_attention_points_and_heatmaps_share_one_grid():
     grid = (torch.arange(16, dtype=torch.float32) + 0.5) / 16
     torch.testing.assert_close(xs, grid)
     torch.testing.assert_close(ys, grid)
+
+
+def test_attention_maps_give_the_attention_points():
+    torch.manual_seed(0)
+    model = DeepPredictiveModel(small("D")).eval()
+    image, tactile, joints = inputs(model.cfg)
+    with torch.no_grad():
+        w = model.attention_maps(image[:, 0])  # (B, K, 16, 16)
+        pts = model(image, tactile, joints).points[:, 0]  # (B, K, 2)
+    assert w.shape == (B, 4, 16, 16)
+    torch.testing.assert_close(w.sum(dim=(-2, -1)), torch.ones(B, 4))
+    xs, ys = model.soft_argmax.grid(16, 16)
+    expect = torch.stack([(w.sum(2) * xs).sum(-1), (w.sum(3) * ys).sum(-1)], dim=-1)
+    torch.testing.assert_close(expect, pts, atol=1e-6, rtol=0)

@@ -104,13 +104,17 @@ class SpatialSoftArgmax(nn.Module):
             self._grid_cache[key] = (xs, ys)
         return self._grid_cache[key]
 
-    def forward(self, features: torch.Tensor) -> torch.Tensor:
+    def weights(self, features: torch.Tensor) -> torch.Tensor:
+        """The softmax weights w_k(v, u) (B, K, H, W), each map summing to 1."""
         check_tensor("features", features, ndim=4, shape=(None, None, None, None))
         b, k, h, w = features.shape
-        xs, ys = self.grid(h, w)
-        xs, ys = xs.to(features), ys.to(features)
         weights = torch.softmax(features.reshape(b, k, h * w) / self.temperature, dim=-1)
-        weights = weights.reshape(b, k, h, w)  # (B, K, H, W), sums to 1 over (H, W)
+        return weights.reshape(b, k, h, w)  # (B, K, H, W)
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        weights = self.weights(features)  # (B, K, H, W), sums to 1 over (H, W)
+        xs, ys = self.grid(*weights.shape[-2:])
+        xs, ys = xs.to(weights), ys.to(weights)
         x = (weights.sum(dim=2) * xs).sum(-1)  # (B, K): marginal over rows, then columns
         y = (weights.sum(dim=3) * ys).sum(-1)  # (B, K)
         return torch.stack([x, y], dim=-1)  # (B, K, 2)

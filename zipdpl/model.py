@@ -191,6 +191,18 @@ class DeepPredictiveModel(nn.Module):
         z = torch.zeros(1, batch, self.cfg.hidden, device=device)
         return (z, z.clone())
 
+    def attention_maps(self, image: torch.Tensor) -> torch.Tensor:
+        """Where the attention points look: frames (N, 3, H, W) -> softmax weights (N, K, 16, 16).
+
+        Each map sums to 1; its expectation over the cells' image positions is the attention point
+        (``forward``'s ``points``). For plots; the heatmap's grid is ``soft_argmax.grid(16, 16)``.
+        """
+        s = self.cfg.image_size
+        check_tensor("image", image, shape=(None, 3, s, s), unit_range=True)
+        frames = image.contiguous(memory_format=torch.channels_last)
+        maps = self.maps(self.trunk(frames)).contiguous()  # (N, 2K, 16, 16)
+        return self.soft_argmax.weights(maps[:, : self.cfg.num_points])  # (N, K, 16, 16)
+
     def forward(self, image, tactile, joints, state=None) -> ModelOutput:
         """Whole sequences: image (B,T,3,H,W), tactile (B,T,6,4,4) or None, joints (B,T,M)."""
         b, t = self._check_inputs(image, tactile, joints, sequence=True)

@@ -10,8 +10,8 @@ shifting between the fingers; the paper notes that a smaller stride raises the s
 shifts. Notebook 03 measures both encoders' feature change under a one-taxel shift.
 
 Both encoders end in a linear layer to the same number of ``features`` (then a tanh), so models D
-and E differ only in the front end that the paper compares. Decoders mirror them and end in a sigmoid, for the
-prediction of the tactility at t+1 in [0, 1].
+and E differ only in the front end that the paper compares. Decoders mirror them and end in a
+sigmoid, for the prediction of the tactility at t+1 in [0, 1].
 """
 
 import torch

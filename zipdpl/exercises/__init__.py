@@ -6,7 +6,7 @@ the learner's function against zipdpl's own implementation (or an equation writt
 independently), prints a clear PASS or a FAIL with what was wrong, and returns True or False. It
 never raises, so the notebook runs top to bottom before the exercise is done.
 
-Notebook authors: the rules for notebooks and exercises are in notebooks/AUTHORING.md.
+Notebook authors: the rules for notebooks and exercises are in docs/writing-notebooks.md.
 
 The solutions live in ``tests/solutions/`` (out of a learner's way); ``tests/test_exercises*.py``
 check that every solution passes its check and that a wrong answer fails it.
