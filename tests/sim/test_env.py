@@ -1,0 +1,150 @@
+"""UnzipEnv's API: Gymnasium spaces and conventions, determinism, bad inputs, randomised states."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from zipdpl.sim import BAG_STATES, UnzipEnv
+from zipdpl.sim.bag_states import sample_case
+from zipdpl.sim.env import EPISODE_TICKS
+
+INFO_KEYS = {
+    "progress",
+    "success",
+    "load",
+    "jammed",
+    "dropped",
+    "bag_state",
+    "load_max",
+    "load_mean",
+}
+
+
+def test_bag_states():
+    assert BAG_STATES == ("i", "ii", "iii")
+
+
+def test_spaces_and_first_observation(env):
+    assert isinstance(env, gym.Env)
+    obs_space = env.observation_space
+    assert obs_space["image"].shape == (64, 64, 3) and obs_space["image"].dtype == np.uint8
+    assert obs_space["tactile"].shape == (2, 4, 4, 3) and obs_space["tactile"].dtype == np.float32
+    assert obs_space["joints"].shape == (8,) and obs_space["joints"].dtype == np.float32
+    assert env.action_space.shape == (8,)
+    np.testing.assert_allclose(env.action_space.high[7], 0.085)
+    obs, info = env.reset(seed=0, options={"bag_state": "ii"})
+    assert obs_space.contains(obs)
+    assert INFO_KEYS <= set(info) and info["bag_state"] == "ii"
+    obs, reward, term, trunc, info = env.step(obs["joints"])
+    assert obs_space.contains(obs) and isinstance(reward, float)
+    assert INFO_KEYS <= set(info)
+
+
+def test_gymnasium_env_checker():
+    from gymnasium.utils.env_checker import check_env
+
+    e = UnzipEnv()
+    check_env(e, skip_render_check=True)
+    e.close()
+
+
+def test_same_seed_same_actions_identical_observations(env):
+    rng = np.random.default_rng(5)
+    actions = None
+    runs = []
+    for _ in range(2):
+        obs, _ = env.reset(seed=7, options={"bag_state": "iii"})
+        if actions is None:
+            actions = [obs["joints"] + np.append(rng.normal(0, 0.005, 7), 0.0) for _ in range(8)]
+        seq = [obs]
+        for a in actions:
+            seq.append(env.step(a)[0])
+        runs.append(seq)
+    for o1, o2 in zip(*runs, strict=True):
+        for k in o1:
+            np.testing.assert_array_equal(o1[k], o2[k])
+
+
+def test_a_fresh_env_reproduces_the_first_observation(env):
+    first = env.reset(seed=11, options={"bag_state": "ii"})[0]
+    other = UnzipEnv()
+    again = other.reset(seed=11, options={"bag_state": "ii"})[0]
+    other.close()
+    for k in first:
+        np.testing.assert_array_equal(first[k], again[k])
+
+
+def test_seeds_and_states_randomise_the_case():
+    cases = [sample_case("iii", np.random.default_rng(s)) for s in range(5)]
+    assert len({round(c.bend_amp, 6) for c in cases}) == 5
+    assert len({round(c.yaw, 6) for c in cases}) == 5
+    i = [sample_case("i", np.random.default_rng(s)).puller_angle for s in range(20)]
+    ii = [sample_case("ii", np.random.default_rng(s)).puller_angle for s in range(20)]
+    assert max(i) < np.deg2rad(15) < np.deg2rad(75) < min(ii)  # lying vs standing puller
+    iii = [abs(sample_case("iii", np.random.default_rng(s)).bend_amp) for s in range(20)]
+    flat = [abs(sample_case("i", np.random.default_rng(s)).bend_amp) for s in range(20)]
+    assert min(iii) >= 0.03 and max(flat) <= 0.003  # visibly bent vs not
+
+
+def test_reset_without_state_draws_one(env):
+    seen = {env.reset(seed=s)[1]["bag_state"] for s in range(12)}
+    assert seen == set(BAG_STATES)
+
+
+@pytest.mark.parametrize(
+    "bad", [np.zeros(7), np.zeros((8, 1)), np.full(8, np.nan), np.append(np.zeros(7), np.inf)]
+)
+def test_bad_actions_raise_value_error(env, bad):
+    env.reset(seed=0, options={"bag_state": "i"})
+    with pytest.raises(ValueError, match="action"):
+        env.step(bad)
+
+
+def test_unknown_bag_state_lists_the_valid_ones(env):
+    with pytest.raises(ValueError, match=r"'iv'.*\('i', 'ii', 'iii'\)"):
+        env.reset(seed=0, options={"bag_state": "iv"})
+    with pytest.raises(ValueError, match="options"):
+        env.reset(seed=0, options={"bagstate": "i"})
+
+
+def test_step_after_the_end_raises(env):
+    obs, _ = env.reset(seed=0, options={"bag_state": "i"})
+    opened = obs["joints"].copy()
+    opened[7] = 0.085  # open the gripper: the puller is dropped, the episode ends
+    for _ in range(EPISODE_TICKS):
+        obs, r, term, trunc, info = env.step(opened)
+        if term or trunc:
+            break
+    assert term and info["dropped"] and not info["success"]
+    with pytest.raises(ValueError, match="ended"):
+        env.step(opened)
+
+
+def test_targets_beyond_joint_limits_are_clipped(env):
+    obs, _ = env.reset(seed=0, options={"bag_state": "i"})
+    a = obs["joints"].astype(float)
+    a[0] = 10.0  # far beyond joint 1's 170 deg
+    env.step(a)
+    np.testing.assert_allclose(env.data.ctrl[0], env.action_space.high[0], rtol=1e-6)
+
+
+def test_episode_truncates_after_200_ticks(env):
+    obs, _ = env.reset(seed=0, options={"bag_state": "ii"})
+    hold = obs["joints"]
+    for _ in range(EPISODE_TICKS):
+        obs, r, term, trunc, info = env.step(hold)
+        assert not term
+    assert trunc and info["tick"] == EPISODE_TICKS and not info["success"]
+
+
+def test_render_views(env):
+    env.reset(seed=0, options={"bag_state": "iii"})
+    small = env.render_view("wrist", 64)
+    big = env.render_view("wrist", (120, 160))
+    outside = env.render_view("birdseye", 200)
+    assert (
+        small.shape == (64, 64, 3) and big.shape == (120, 160, 3) and outside.shape == (200, 200, 3)
+    )
+    assert small.dtype == np.uint8 and small.std() > 5  # not a blank frame
+    with pytest.raises(ValueError, match="camera"):
+        env.render_view("top", 64)

@@ -1,0 +1,39 @@
+"""The measured requirements of issue 3 at a few seeds (the 30-seed figures: python -m
+zipdpl.sim.report).
+
+- the scripted expert succeeds in >= 95 % of seeds in each bag state;
+- vision alone cannot tell (i) from (ii) at the first frame, touch can;
+- replaying a successful state-(i) demonstration open loop fails in most (ii) and (iii) seeds.
+"""
+
+import numpy as np
+import pytest
+
+from zipdpl import pick
+from zipdpl.sim.report import ambiguity, expert_success, replay, state_i_demo
+
+N_SEEDS = pick(full=30, fast=3)
+
+
+@pytest.mark.parametrize("bag_state", ["i", "ii", "iii"])
+def test_expert_succeeds(env, bag_state):
+    rs = expert_success(env, bag_state, range(N_SEEDS))
+    ok = sum(r["success"] for r in rs)
+    assert ok >= 0.95 * len(rs), [(r["seed"], r["progress"], r["dropped"]) for r in rs]
+    assert all(r["load_max"] < 15.0 for r in rs if r["success"])  # a careful operator: low load
+
+
+def test_vision_alone_is_ambiguous_touch_is_not(env):
+    a = ambiguity(env, range(pick(full=30, fast=8)))
+    assert a["image_across"] <= 1.02 * a["image_within"], a
+    assert a["tactile_gap"] > 3 * a["tactile_spread"], a
+
+
+def test_open_loop_replay_of_a_state_i_demo_fails_in_ii_and_iii(env):
+    actions, _ = state_i_demo(env)
+    seeds = range(100, 100 + N_SEEDS)
+    for st in ("ii", "iii"):
+        rs = replay(env, actions, st, seeds)
+        fails = sum(not r["success"] for r in rs)
+        assert fails > len(rs) / 2, (st, [(r["progress"], r["dropped"]) for r in rs])
+        assert np.mean([r["progress"] for r in rs]) < 0.9

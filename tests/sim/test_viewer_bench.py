@@ -1,0 +1,40 @@
+"""meshcat static HTML is written with the animation and per-frame cloth; the bench command runs."""
+
+import base64
+import re
+from collections import Counter
+
+import umsgpack
+
+from zipdpl.sim import bench
+from zipdpl.sim.expert import ScriptedExpert
+from zipdpl.sim.viewer import record_html
+
+
+def test_static_html_animation(env, tmp_path):
+    path = record_html(
+        env,
+        ScriptedExpert(env),
+        tmp_path / "episode.html",
+        seed=0,
+        bag_state="iii",
+        every=4,
+        max_ticks=12,
+    )
+    html = path.read_text()
+    assert len(html) > 500_000  # the bundled viewer is ~0.86 MB: self-contained
+    cmds = [
+        umsgpack.unpackb(base64.b64decode(b))
+        for b in re.findall(r'data:application/octet-binary;base64,([^"]+)"', html)
+    ]
+    kinds = Counter(c["type"] for c in cmds)
+    assert kinds["set_animation"] == 1
+    cloth = {c["path"] for c in cmds if c["type"] == "set_object" and "/cloth/" in c["path"]}
+    assert len(cloth) == 12 // 4 + 1  # one cloth mesh per recorded frame
+    assert any("/geom" in c["path"] for c in cmds if c["type"] == "set_object")
+
+
+def test_bench_command(capsys):
+    assert bench.main(["sim", "--episodes", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "ticks/s" in out and "physics timestep: 2.0 ms" in out

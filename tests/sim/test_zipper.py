@@ -1,0 +1,102 @@
+"""The zipper's physics: opening along the teeth, jamming beyond the binding angle and with a
+standing puller, slipping out of the grasp when yanked, the bag giving way to a sideways pull, the
+law itself."""
+
+import numpy as np
+
+from zipdpl.sim.expert import StraightPull
+from zipdpl.sim.zipper import GAPE, TEETH_HALF_GAP, TeethPath, Zipper, ZipperParams
+
+
+def pull(env, state, seed=0, speed=0.03, angle_deg=0.0, ticks=80):
+    obs, info = env.reset(seed=seed, options={"bag_state": state})
+    policy = StraightPull(env, speed, np.deg2rad(angle_deg))
+    hist = []
+    for _ in range(ticks):
+        obs, r, term, trunc, info = env.step(policy.act())
+        hist.append(info)
+        if term or trunc:
+            break
+    return hist
+
+
+def test_pulling_along_the_teeth_opens_with_a_modest_force(env):
+    hist = pull(env, "i", speed=0.03, ticks=80)
+    assert hist[-1]["progress"] > 0.25  # 4 s at 3 cm/s: most of it travelled
+    assert not hist[-1]["dropped"]
+    assert max(h["load"] for h in hist) < 12.0
+
+
+def test_pulling_beyond_the_binding_angle_jams(env):
+    straight = pull(env, "i", angle_deg=0, ticks=40)
+    sideways = pull(env, "i", angle_deg=60, ticks=40)
+    assert straight[-1]["progress"] > 0.1
+    assert sideways[-1]["progress"] < 0.01  # no progress however hard it is pulled ...
+    assert max(h["load"] for h in sideways) > 2 * max(h["load"] for h in straight)  # ... load rises
+    assert any(h["jammed"] for h in sideways)
+
+
+def test_a_straight_pull_on_a_standing_puller_jams(env):
+    hist = pull(env, "ii", ticks=60)
+    assert any(h["jammed"] for h in hist)
+    assert not hist[-1]["success"]
+    assert hist[min(15, len(hist) - 1)]["progress"] < 0.02  # stuck at first
+
+
+def test_yanking_pulls_the_puller_out_of_the_grasp(env):
+    hist = pull(env, "i", speed=0.6, ticks=40)
+    assert hist[-1]["dropped"] and not hist[-1]["success"]
+    assert max(h["load"] for h in hist) > 15.0  # it slips near the friction limit (2 x 12 N x ~1)
+
+
+def test_sideways_pull_deforms_the_bag(env):
+    hist = pull(env, "i", angle_deg=90, speed=0.02, ticks=20)
+    lateral = abs(hist[-1]["lateral"])
+    assert lateral > 0.004  # the slider is pushed several mm off its path
+    z = env.zipper
+    s = z.slider_s(env.data)
+    k = int(np.argmin(abs(z.seg_s - s)))
+    side_a = env.data.mocap_pos[z.teeth_mocap[0, k]]
+    on_path = z.path.point(z.seg_s[k])
+    assert np.linalg.norm(side_a - on_path) > TEETH_HALF_GAP + 0.002  # the teeth near it moved too
+
+
+def test_opened_part_gapes(env):
+    pull(env, "i", speed=0.04, ticks=60)
+    z, d = env.zipper, env.data
+    s = z.slider_s(d)
+    assert s > 0.12
+    behind = int(np.argmax(z.seg_s > 0)), int(np.argmax(z.seg_s > s + 0.05))
+
+    def gap(k):
+        return np.linalg.norm(d.mocap_pos[z.teeth_mocap[0, k]] - d.mocap_pos[z.teeth_mocap[1, k]])
+
+    assert gap(behind[0]) > 2 * (TEETH_HALF_GAP + 0.5 * GAPE)  # open behind the slider
+    assert gap(behind[1]) < 2 * TEETH_HALF_GAP + 1e-3  # closed ahead of it
+
+
+def test_resistance_law(env):
+    """R = F0 + mu_b |F_perp| + 2 mu_t |F_par| h / l_s, set into the slider's frictionloss."""
+    env.reset(seed=0, options={"bag_state": "i"})
+    z: Zipper = env.zipper
+    z.params = ZipperParams(f0=3.0, mu_b=0.5, mu_t=0.45)
+    d = env.data
+    frame = z.path.track_frame(z.s)
+    up = d.xpos[z.slider_body] + frame[:, 2] * 0.004  # force applied 4 mm above the teeth
+    z.update(d, frame @ np.array([10.0, 4.0, 0.0]), up)
+    np.testing.assert_allclose(z.resistance, 3.0 + 0.5 * 4.0 + 2 * 0.45 * 10.0 * 0.004 / 0.012)
+    assert env.model.dof_frictionloss[z.slide_dof] == z.resistance
+    high = d.xpos[z.slider_body] + frame[:, 2] * 0.014  # a standing puller: 14 mm up
+    z.update(d, frame @ np.array([10.0, 0.0, 0.0]), high)
+    assert z.binding >= 1.0  # self-locking: resistance grows faster than the pull
+
+
+def test_teeth_path_arc_length():
+    def bend(u):
+        return 0.05 * (u / 0.32) ** 2
+
+    p = TeethPath(np.zeros(3), 0.0, bend)
+    pts = np.array([p.point(s) for s in np.linspace(0, 0.3, 301)])
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    np.testing.assert_allclose(seg, 0.001, rtol=0.02)  # equal arc-length steps
+    np.testing.assert_allclose(p.tangent(0.0), [0, 1, 0], atol=1e-2)  # along world +y at yaw 0

@@ -1,0 +1,73 @@
+"""Speed of the simulator: a 10-s episode (200 ticks) with the 64x64 render and tactile readout.
+
+    python -m zipdpl bench sim            # (or python -m zipdpl.sim.bench)
+    python -m zipdpl bench sim --episodes 5
+
+Runs episodes with a fixed action (hold the home pose, so only the simulator is timed, not a policy)
+and prints the wall time per episode, ticks/s, the real-time factor and the physics timestep. The
+target (issue 3) is <= 2 s per episode on one core (>= 5x real time). Set OMP_NUM_THREADS=1 to
+measure one core. For the expert's success figures see ``python -m zipdpl.sim.report``.
+"""
+
+import argparse
+import sys
+import time
+
+import mujoco
+import numpy as np
+
+from zipdpl.sim.env import CONTROL_HZ, EPISODE_TICKS, UnzipEnv
+
+
+def bench(episodes: int = 3, bag_state: str = "i") -> dict:
+    env = UnzipEnv()
+    times, steps_phys = [], 0
+    for e in range(episodes):
+        obs, _ = env.reset(seed=e, options={"bag_state": bag_state})
+        a = obs["joints"].copy()
+        a[7] = 0.0
+        t = time.perf_counter()
+        for _ in range(EPISODE_TICKS):
+            obs, _, term, trunc, _ = env.step(a)
+            if term or trunc:
+                break
+        times.append(time.perf_counter() - t)
+        steps_phys = EPISODE_TICKS * env.n_substeps
+    dt = env.model.opt.timestep
+    env.close()
+    ep = float(np.median(times))
+    return {
+        "episode_s": ep,
+        "ticks_per_s": EPISODE_TICKS / ep,
+        "real_time_factor": EPISODE_TICKS / CONTROL_HZ / ep,
+        "timestep": dt,
+        "physics_steps": steps_phys,
+        "mujoco": mujoco.__version__,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m zipdpl bench", description=__doc__.split("\n")[0])
+    p.add_argument("what", nargs="?", default="sim", choices=["sim"], help="what to benchmark")
+    p.add_argument("--episodes", type=int, default=3, help="episodes to time (median reported)")
+    a = p.parse_args(argv)
+    r = bench(a.episodes)
+    print(
+        f"episode (200 ticks, 64x64 render + tactile): {r['episode_s']:.2f} s "
+        f"(median of {a.episodes})"
+    )
+    print(f"ticks/s: {r['ticks_per_s']:.0f}   real-time factor: {r['real_time_factor']:.1f}x")
+    print(
+        f"physics timestep: {r['timestep'] * 1000:.1f} ms "
+        f"({r['physics_steps']} steps per episode), "
+        f"mujoco {r['mujoco']}"
+    )
+    print(
+        "target: <= 2 s per episode on one core"
+        + (" (met)" if r["episode_s"] <= 2 else " (NOT met)")
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,95 @@
+"""Record demonstrations with the scripted expert (the paper's 36 taught patterns, Sec. IV-C).
+
+    python -m zipdpl collect --n 36 --out data/demos --seed 0      # (or python -m
+    zipdpl.sim.collect)
+
+Bag states in equal shares (i, ii, iii, i, ii, iii, ...), each demo on its own seed (seed, seed + 1,
+...), randomised as in bag_states.py. Every demo is 200 ticks (10 s at 20 Hz): when the expert opens
+the zipper early the episode ends with success, and the last frame is held for the remaining ticks
+(the robot stands still with the bag open), so that every sequence has the paper's fixed length.
+Only successful demos are kept: a failed seed is skipped and the next seed is tried. Files are
+``demo_{k:03d}_{state}_seed{seed}.npz`` (format: zipdpl/data.py).
+"""
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from zipdpl.data import save_demo
+from zipdpl.sim.bag_states import BAG_STATES
+from zipdpl.sim.env import EPISODE_TICKS, SCENE_VERSION, UnzipEnv
+from zipdpl.sim.expert import ScriptedExpert, run_episode
+
+
+def record_demo(env: UnzipEnv, seed: int, bag_state: str) -> dict | None:
+    """One expert demonstration, padded to 200 ticks; None if the expert failed on this seed."""
+    r = run_episode(env, ScriptedExpert(env), seed, bag_state, record=True)
+    if not r["success"]:
+        return None
+    f = r["frames"]
+    f["action"].append(f["action"][-1])  # the target after the last tick: hold still
+    fields = {k: np.asarray(v) for k, v in f.items()}
+    n = len(fields["image"])
+    if n < EPISODE_TICKS:  # ended early (success): hold the final frame
+        pad = EPISODE_TICKS - n
+        fields = {k: np.concatenate([v, np.repeat(v[-1:], pad, axis=0)]) for k, v in fields.items()}
+    fields = {k: v[:EPISODE_TICKS] for k, v in fields.items()}
+    return {
+        "image": fields["image"].astype(np.uint8),
+        "tactile": fields["tactile"].astype(np.float32),
+        "joints": fields["joints"].astype(np.float32),
+        "action": fields["action"].astype(np.float32),
+        "load": fields["load"].astype(np.float32),
+        "progress": fields["progress"].astype(np.float32),
+        "bag_state": bag_state,
+        "seed": int(seed),
+        "success": True,
+        "final_progress": float(r["progress"]),
+        "scene_version": SCENE_VERSION,
+    }
+
+
+def collect(n: int, out: Path, seed: int = 0, max_tries: int = 3, progress_bar: bool = True):
+    """Record ``n`` successful demos into ``out``; returns the list of written paths."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    env = UnzipEnv()
+    paths, next_seed = [], seed
+    bar = tqdm(total=n, desc="demos", disable=not progress_bar)
+    for k in range(n):
+        state = BAG_STATES[k % len(BAG_STATES)]
+        for _ in range(max_tries):
+            s, next_seed = next_seed, next_seed + 1
+            demo = record_demo(env, s, state)
+            if demo is not None:
+                break
+            bar.write(f"seed {s} (state {state}): expert failed, skipped")
+        else:
+            raise RuntimeError(f"the expert failed {max_tries} seeds in a row in state {state}")
+        paths.append(save_demo(out / f"demo_{k:03d}_{state}_seed{s}.npz", **demo))
+        bar.update(1)
+    bar.close()
+    env.close()
+    return paths
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m zipdpl collect", description=__doc__.split("\n")[0])
+    p.add_argument("--n", type=int, default=36, help="number of demos (bag states in equal shares)")
+    p.add_argument("--out", type=Path, default=Path("data/demos"), help="output folder")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first demo")
+    a = p.parse_args(argv)
+    if a.n < 1:
+        p.error("--n must be at least 1")
+    t = time.time()
+    paths = collect(a.n, a.out, a.seed)
+    print(f"wrote {len(paths)} demos to {a.out} in {time.time() - t:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

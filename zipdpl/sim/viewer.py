@@ -1,0 +1,168 @@
+"""meshcat mirror of the scene: live from a running episode, or as a static HTML animation.
+
+    from zipdpl.sim import UnzipEnv
+    from zipdpl.sim.viewer import MeshcatViewer, record_html
+    env = UnzipEnv(); env.reset(seed=0, options={"bag_state": "iii"})
+    viewer = MeshcatViewer(env)  # starts meshcat's server; viewer.vis.jupyter_cell() in a notebook
+    viewer.update()              # call after every env.step for a live view
+
+    # a self-contained HTML file that plays offline:
+    record_html(env, policy, "out/episode.html", seed=0, bag_state="iii")
+
+Every visible MuJoCo geom (robot, gripper, teeth, slider, puller, table) becomes a meshcat object
+whose transform is updated from the simulation; the two cloth panels are triangle meshes. meshcat
+animations move transforms and properties, not vertices, so the recorded animation holds one cloth
+mesh per frame and toggles its ``visible`` property (facts file). Static HTML: meshcat's
+``static_html()``, the viewer bundled in; a page test must seek the animation itself
+(``viewer.animator.seek(t)``) because it does not advance under headless virtual time.
+"""
+
+from pathlib import Path
+
+import meshcat
+import meshcat.geometry as g
+import meshcat.transformations as tf
+import mujoco
+import numpy as np
+
+_ROT_Y_TO_Z = tf.rotation_matrix(np.pi / 2, [1, 0, 0])  # meshcat cylinders run along +y
+
+
+def _color(m, i) -> tuple[int, float]:
+    rgba = m.mat_rgba[m.geom_matid[i]] if m.geom_matid[i] >= 0 else m.geom_rgba[i]
+    r, gr, b, a = (float(x) for x in rgba)
+    return (int(r * 255) << 16) + (int(gr * 255) << 8) + int(b * 255), a
+
+
+def _pose(pos, mat) -> np.ndarray:
+    t = np.eye(4)
+    t[:3, :3] = np.asarray(mat).reshape(3, 3)
+    t[:3, 3] = pos
+    return t
+
+
+class MeshcatViewer:
+    """Mirrors ``env``'s MuJoCo scene into a meshcat ``Visualizer`` (new unless ``vis`` given)."""
+
+    def __init__(self, env, vis: "meshcat.Visualizer | None" = None):
+        self.env = env
+        self.vis = vis if vis is not None else meshcat.Visualizer()
+        self.vis["/Axes"].set_property("visible", False)
+        self.vis["/Grid"].set_property("visible", False)
+        m = env.model
+        self.geoms = []  # (geom id, meshcat path)
+        root = self.vis["zipdpl"]
+        root.delete()
+        for i in range(m.ngeom):
+            if m.geom_group[i] >= 3 or m.geom_rgba[i][3] == 0:
+                continue  # taxels (group 3) and hidden geoms are not drawn, as in MuJoCo's renderer
+            typ, size = m.geom_type[i], m.geom_size[i]
+            color, alpha = _color(m, i)
+            mat = g.MeshLambertMaterial(color=color, opacity=alpha, transparent=alpha < 1)
+            path = f"geom{i}"
+            node = root[path]
+            if typ == mujoco.mjtGeom.mjGEOM_BOX:
+                node["s"].set_object(g.Box(2 * size), mat)
+            elif typ == mujoco.mjtGeom.mjGEOM_SPHERE:
+                node["s"].set_object(g.Sphere(size[0]), mat)
+            elif typ in (mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_CYLINDER):
+                node["s"].set_object(g.Cylinder(2 * size[1], size[0]), mat)
+                node["s"].set_transform(_ROT_Y_TO_Z)
+                if (
+                    typ == mujoco.mjtGeom.mjGEOM_CAPSULE
+                ):  # no capsule primitive: cylinder + 2 spheres
+                    for k, z in (("a", size[1]), ("b", -size[1])):
+                        node[k].set_object(g.Sphere(size[0]), mat)
+                        node[k].set_transform(tf.translation_matrix([0, 0, z]))
+            elif typ == mujoco.mjtGeom.mjGEOM_PLANE:
+                node["s"].set_object(g.Box([3.0, 3.0, 0.002]), mat)
+            else:
+                continue
+            self.geoms.append((i, path))
+        # cloth: triangles of every 2D flex, vertices in the global flexvert numbering
+        faces = []
+        for f in range(m.nflex):
+            if m.flex_dim[f] != 2:
+                continue
+            adr, num = m.flex_elemdataadr[f], m.flex_elemnum[f]
+            elems = m.flex_elem[adr : adr + 3 * num].reshape(num, 3) + m.flex_vertadr[f]
+            faces.append(elems)
+        self.faces = (
+            np.concatenate(faces).astype(np.uint32) if faces else np.zeros((0, 3), np.uint32)
+        )
+        self.cloth_material = g.MeshLambertMaterial(color=0x33735A, side=2)  # both sides
+        self.update()
+
+    def _cloth(self) -> g.TriangularMeshGeometry:
+        return g.TriangularMeshGeometry(self.env.data.flexvert_xpos.copy(), self.faces)
+
+    def transforms(self):
+        d = self.env.data
+        return [(p, _pose(d.geom_xpos[i], d.geom_xmat[i])) for i, p in self.geoms]
+
+    def update(self):
+        """Copy the current simulation state into the live viewer."""
+        root = self.vis["zipdpl"]
+        for p, t in self.transforms():
+            root[p].set_transform(t)
+        root["cloth"].set_object(self._cloth(), self.cloth_material)
+
+    def close(self):
+        """Stop meshcat's server subprocess (meshcat 0.3.2's ``vis.close()`` is broken)."""
+        proc = getattr(self.vis.window, "server_proc", None)
+        if proc is not None:
+            proc.kill()
+            proc.wait()
+
+
+def record_html(
+    env,
+    policy,
+    path,
+    seed: int = 0,
+    bag_state: str = "i",
+    every: int = 2,
+    max_ticks: int | None = None,
+    viewer: MeshcatViewer | None = None,
+) -> Path:
+    """Run one episode with ``policy`` (an object with ``act()``, e.g. ScriptedExpert(env)) and
+    write it as a self-contained meshcat HTML animation (one frame every ``every`` ticks) to
+    ``path``."""
+    env.reset(seed=seed, options={"bag_state": bag_state})
+    own = viewer is None
+    viewer = viewer or MeshcatViewer(env)
+    root = viewer.vis["zipdpl"]
+    root["cloth"].delete()
+    anim = meshcat.animation.Animation(default_framerate=20 // every)
+    frames = []
+
+    def snapshot():
+        k = len(frames)
+        name = f"cloth/f{k:03d}"
+        root[name].set_object(viewer._cloth(), viewer.cloth_material)
+        root[name].set_property("visible", k == 0)
+        frames.append((name, viewer.transforms()))
+
+    snapshot()
+    tick = 0
+    while True:
+        obs, r, term, trunc, info = env.step(policy.act())
+        tick += 1
+        if tick % every == 0 or term or trunc:
+            snapshot()
+        if term or trunc or (max_ticks is not None and tick >= max_ticks):
+            break
+    for k, (_name, tfs) in enumerate(frames):
+        with anim.at_frame(viewer.vis, k) as fr:
+            for p, t in tfs:
+                fr["zipdpl"][p].set_transform(t)
+            for kk in {k - 1, k, k + 1} & set(range(len(frames))):
+                fr["zipdpl"][frames[kk][0]].set_property("visible", "boolean", kk == k)
+    viewer.vis.set_animation(anim, play=True, repetitions=1)
+    html = viewer.vis.static_html()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(html)
+    if own:
+        viewer.close()
+    return path
