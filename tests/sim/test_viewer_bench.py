@@ -38,3 +38,19 @@ def test_bench_command(capsys):
     assert bench.main(["sim", "--episodes", "1"]) == 0
     out = capsys.readouterr().out
     assert "ticks/s" in out and "physics timestep: 2.0 ms" in out
+
+
+def test_viewer_mirrors_every_visible_geom(env):
+    # Each drawn MuJoCo geom (the arm's capsules and cylinders included) becomes a meshcat object.
+    from zipdpl.sim.viewer import MeshcatViewer
+
+    m = env.model
+    drawn = {i for i in range(m.ngeom) if m.geom_group[i] < 3 and m.geom_rgba[i][3] > 0}
+    viewer = MeshcatViewer(env)
+    try:
+        mirrored = {i for i, _ in viewer.geoms}
+    finally:
+        viewer.close()
+    arm = {i for i in drawn if m.body(m.geom_bodyid[i]).name.startswith("link")}
+    assert arm and arm <= mirrored
+    assert mirrored == drawn

@@ -56,7 +56,7 @@ class MeshcatViewer:
         for i in range(m.ngeom):
             if m.geom_group[i] >= 3 or m.geom_rgba[i][3] == 0:
                 continue  # taxels (group 3) and hidden geoms are not drawn, as in MuJoCo's renderer
-            typ, size = m.geom_type[i], m.geom_size[i]
+            typ, size = int(m.geom_type[i]), m.geom_size[i]  # int: `in` fails on numpy vs enum
             color, alpha = _color(m, i)
             mat = g.MeshLambertMaterial(color=color, opacity=alpha, transparent=alpha < 1)
             path = f"geom{i}"
@@ -65,7 +65,7 @@ class MeshcatViewer:
                 node["s"].set_object(g.Box(2 * size), mat)
             elif typ == mujoco.mjtGeom.mjGEOM_SPHERE:
                 node["s"].set_object(g.Sphere(size[0]), mat)
-            elif typ in (mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_CYLINDER):
+            elif typ in (int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_CYLINDER)):
                 node["s"].set_object(g.Cylinder(2 * size[1], size[0]), mat)
                 node["s"].set_transform(_ROT_Y_TO_Z)
                 if (
