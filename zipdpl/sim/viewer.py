@@ -49,6 +49,10 @@ class MeshcatViewer:
         self.vis = vis if vis is not None else meshcat.Visualizer()
         self.vis["/Axes"].set_property("visible", False)
         self.vis["/Grid"].set_property("visible", False)
+        # Start the view on the task: orbit about the zipper (x 0.55 m, z 0.25 m), from the front
+        # right and above. The camera's offset is in meshcat's y-up "rotated" frame.
+        self.vis["/Cameras/default"].set_transform(tf.translation_matrix([0.55, 0.0, 0.25]))
+        self.vis["/Cameras/default/rotated/<object>"].set_property("position", [0.8, 0.5, -0.6])
         m = env.model
         self.geoms = []  # (geom id, meshcat path)
         root = self.vis["zipdpl"]
