@@ -36,6 +36,7 @@ lab: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) -m zipdpl bench model
+	MUJOCO_GL=egl $(PY) -m zipdpl bench sim
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache out
