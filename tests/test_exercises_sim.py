@@ -1,23 +1,10 @@
 """Notebook 05's exercises: the solutions pass their checks, and plausible wrong answers fail."""
 
-import os
+import numpy as np
+import pytest
+from solutions import sim as solutions
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-from solutions import sim as solutions  # noqa: E402
-
-from zipdpl.exercises.sim import check_load, check_standing  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def env():
-    from zipdpl.sim import UnzipEnv
-
-    e = UnzipEnv()
-    yield e
-    e.close()
+from zipdpl.exercises.sim import check_load, check_standing
 
 
 @pytest.fixture(scope="module")
