@@ -106,7 +106,7 @@ class SpatialSoftArgmax(nn.Module):
 
     def weights(self, features: torch.Tensor) -> torch.Tensor:
         """The softmax weights w_k(v, u) (B, K, H, W), each map summing to 1."""
-        check_tensor("features", features, ndim=4, shape=(None, None, None, None))
+        check_tensor("features", features, ndim=4)
         b, k, h, w = features.shape
         weights = torch.softmax(features.reshape(b, k, h * w) / self.temperature, dim=-1)
         return weights.reshape(b, k, h, w)  # (B, K, H, W)

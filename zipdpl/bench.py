@@ -20,7 +20,7 @@ import time
 import torch
 
 from zipdpl.losses import combined_loss
-from zipdpl.model import VARIANTS, DeepPredictiveModel, count_parameters
+from zipdpl.model import VARIANTS, DeepPredictiveModel, ModelOutput, count_parameters
 from zipdpl.perf import keep_freed_memory
 
 
@@ -34,8 +34,6 @@ def _random_batch(cfg, b, t, generator):
 
 def _stepwise_forward(model, image, tactile, joints):
     """The model run step by step over time, outputs stacked back into a sequence."""
-    from zipdpl.model import ModelOutput
-
     state, outs = None, []
     for t in range(image.shape[1]):
         o = model.step(image[:, t], None if tactile is None else tactile[:, t], joints[:, t], state)

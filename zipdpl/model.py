@@ -186,11 +186,6 @@ class DeepPredictiveModel(nn.Module):
         self.to(memory_format=torch.channels_last)
 
     # ------------------------------------------------------------------------------------------
-    def initial_state(self, batch: int, device=None) -> tuple:
-        """A zero LSTM state (h, c) for ``batch`` sequences."""
-        z = torch.zeros(1, batch, self.cfg.hidden, device=device)
-        return (z, z.clone())
-
     def attention_maps(self, image: torch.Tensor) -> torch.Tensor:
         """Where the attention points look: frames (N, 3, H, W) -> softmax weights (N, K, 16, 16).
 
@@ -199,8 +194,7 @@ class DeepPredictiveModel(nn.Module):
         """
         s = self.cfg.image_size
         check_tensor("image", image, shape=(None, 3, s, s), unit_range=True)
-        frames = image.contiguous(memory_format=torch.channels_last)
-        maps = self.maps(self.trunk(frames)).contiguous()  # (N, 2K, 16, 16)
+        maps = self._image_maps(image)  # (N, 2K, 16, 16)
         return self.soft_argmax.weights(maps[:, : self.cfg.num_points])  # (N, K, 16, 16)
 
     def forward(self, image, tactile, joints, state=None) -> ModelOutput:
@@ -211,7 +205,8 @@ class DeepPredictiveModel(nn.Module):
     def step(self, image, tactile, joints, state=None) -> ModelOutput:
         """One time step: image (B,3,H,W), tactile (B,6,4,4) or None, joints (B,M); carried state.
 
-        Returns the same fields as ``forward`` without the T axis; pass ``out.state`` back in.
+        Returns the same fields as ``forward`` without the T axis; pass ``out.state`` back in
+        (``state=None`` starts from a zero state).
         """
         b, _ = self._check_inputs(image, tactile, joints, sequence=False)
         tactile = tactile.unsqueeze(1) if tactile is not None else None
@@ -222,15 +217,18 @@ class DeepPredictiveModel(nn.Module):
         return out
 
     # --- the paper's method, over (B, T) at once ----------------------------------------------
+    def _image_maps(self, frames):
+        """Frames (N, 3, H, W) -> the CNN's K attention maps and K feature maps (N, 2K, 16, 16)."""
+        trunk = self.trunk(frames.contiguous(memory_format=torch.channels_last))  # (N, c2, 16, 16)
+        # .contiguous(): default layout from here to the decoder (see the note on layouts below).
+        return self.maps(trunk).contiguous()
+
     def _run(self, image, tactile, joints, state, b, t) -> ModelOutput:
         cfg, n, k = self.cfg, b * t, self.cfg.num_points
         s = cfg.image_size
 
         # Point-based attention: CNN feature maps -> soft argmax -> attention points.
-        frames = image.reshape(n, 3, s, s).contiguous(memory_format=torch.channels_last)
-        trunk = self.trunk(frames)  # (N, c2, 16, 16), N = B*T
-        # .contiguous(): default layout from here to the decoder (see the note on layouts below).
-        maps = self.maps(trunk).contiguous()  # (N, 2K, 16, 16)
+        maps = self._image_maps(image.reshape(n, 3, s, s))  # (N, 2K, 16, 16), N = B*T
         attention_maps, features = maps[:, :k], maps[:, k:]  # (N, K, 16, 16) each
         points = self.soft_argmax(attention_maps)  # (N, K, 2)
 
