@@ -4,6 +4,9 @@ Commands:
   bench model    speed of the model blocks (docs/model.md)
   bench sim      speed of the simulator (docs/simulation.md)
   collect        record scripted demonstrations (docs/simulation.md)
+  train          train a model on demonstrations (zipdpl/train.py)
+  evaluate       closed-loop trials: the paper's Tables I and II (zipdpl/evaluate.py)
+  demo           the main job: the shipped model unzips the bag in each state (zipdpl/demo.py)
 """
 
 import sys
@@ -19,9 +22,17 @@ def main(argv=None) -> int:
         from zipdpl.bench import main as run
     elif command == "collect":
         from zipdpl.sim.collect import main as run
+    elif command == "train":
+        from zipdpl.train import main as run
+    elif command == "evaluate":
+        from zipdpl.evaluate import main as run
+    elif command == "demo":
+        from zipdpl.demo import main as run
     else:
         print(
-            f"zipdpl: unknown command {command!r}; expected one of: bench, collect", file=sys.stderr
+            f"zipdpl: unknown command {command!r}; expected one of: bench, collect, train, "
+            "evaluate, demo",
+            file=sys.stderr,
         )
         return 2
     return run(rest)

@@ -115,3 +115,228 @@ def _check(fields: dict, path: Path):
         raise ValueError(
             f"{path}: field 'bag_state' is {fields['bag_state']!r}, not one of i, ii, iii"
         )
+
+
+# ---- training data: demos as scaled torch tensors --------------------------------------------
+# Plumbing around the paper's "the input data was scaled to [0, 1.0]" (Sec. IV-C).
+
+import torch  # noqa: E402  (kept below the demo-file functions, which need only numpy)
+
+#: what each scaled modality is, for error messages and docs
+MIN_RANGE = {"joints": 1e-3, "tactile": 1e-2}
+"""Smallest range a channel is given (rad or m for joints, N for tactility): a channel that barely
+moves in the demos (the gripper, closed on the puller all along) maps to about 0.5 instead of
+dividing by a near-zero range."""
+TACTILE_QUANTILE = 0.001
+"""Tactile bounds span the training set's 0.1 % .. 99.9 % quantiles of each channel, not its
+min..max: single-taxel spikes of up to 19 N in about 0.1 % of the readings would otherwise
+squeeze the usual 0-4 N into a fifth of the range. Readings beyond are clipped to [0, 1]."""
+MARGIN = 0.1
+"""The demos' range of each channel maps to [MARGIN, 1 - MARGIN] = [0.1, 0.9], not to [0, 1]: closed
+loop, the robot may go slightly beyond the demos, and sigmoid outputs cannot reach 0 or 1."""
+
+
+def find_demos(folder) -> list[Path]:
+    """The demo files (``*.npz``) in ``folder``, sorted; a clear error if missing or empty."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise ValueError(
+            f"{folder}: no such folder of demos (make one with: python -m zipdpl collect "
+            f"--out {folder})"
+        )
+    files = sorted(folder.glob("*.npz"))
+    if not files:
+        raise ValueError(
+            f"{folder}: no demo files (*.npz) in this folder; record some with: python -m zipdpl "
+            f"collect --out {folder}"
+        )
+    return files
+
+
+def split_demos(files, val: int, seed: int = 0) -> tuple[list[Path], list[Path]]:
+    """Split demo files into (train, validation) by demo: ``val`` demos held out, taken in turn
+    from each bag state (so that 3 holds out one per state), chosen by ``seed``."""
+    files = [Path(f) for f in files]
+    if isinstance(val, bool) or not isinstance(val, int) or val < 0 or val >= len(files):
+        raise ValueError(
+            f"val: expected an integer from 0 to {len(files) - 1} (there are {len(files)} demos), "
+            f"got {val!r}"
+        )
+    by_state: dict[str, list[Path]] = {}
+    for f in files:
+        by_state.setdefault(load_demo(f)["bag_state"], []).append(f)
+    g = np.random.default_rng(seed)
+    pools = {s: [fs[i] for i in g.permutation(len(fs))] for s, fs in sorted(by_state.items())}
+    held: list[Path] = []
+    while len(held) < val:
+        for s in sorted(pools):
+            if pools[s] and len(held) < val:
+                held.append(pools[s].pop())
+    train = [f for f in files if f not in held]
+    return train, sorted(held)
+
+
+class Bounds:
+    """Per-channel bounds for scaling to [0, 1]: ``lo`` maps to 0, ``hi`` to 1.
+
+    ``joints`` (8,) per joint; ``tactile`` (6,) per sensor channel (finger x axis: normal and the
+    two shears of each finger), shared by the 16 taxels of a finger. Images are uint8 and scale by
+    1/255. Made from the training set by ``Bounds.fit`` and stored in every checkpoint.
+    """
+
+    def __init__(self, joints_lo, joints_hi, tactile_lo, tactile_hi):
+        self.joints_lo = torch.as_tensor(joints_lo, dtype=torch.float32)
+        self.joints_hi = torch.as_tensor(joints_hi, dtype=torch.float32)
+        self.tactile_lo = torch.as_tensor(tactile_lo, dtype=torch.float32)
+        self.tactile_hi = torch.as_tensor(tactile_hi, dtype=torch.float32)
+        for name, shape in (("joints", (8,)), ("tactile", (6,))):
+            lo, hi = getattr(self, f"{name}_lo"), getattr(self, f"{name}_hi")
+            if lo.shape != shape or hi.shape != shape:
+                raise ValueError(
+                    f"bounds: {name} bounds must have shape {shape}, got {tuple(lo.shape)} and "
+                    f"{tuple(hi.shape)}"
+                )
+            if not (torch.isfinite(lo).all() and torch.isfinite(hi).all() and (hi > lo).all()):
+                raise ValueError(f"bounds: {name} bounds must be finite with hi > lo")
+
+    @classmethod
+    def fit(cls, demos: list[dict]) -> "Bounds":
+        """Bounds from demos: each channel's range (min..max for joints, the 0.1 % .. 99.9 %
+        quantiles for tactility) widened so that it maps to [0.1, 0.9], with at least
+        ``MIN_RANGE`` of range (see the module constants)."""
+        joints = np.concatenate([d["joints"] for d in demos])  # (N, 8)
+        tactile = np.concatenate([d["tactile"] for d in demos])  # (N, 2, 4, 4, 3)
+        tactile = tactile.transpose(0, 1, 4, 2, 3).reshape(len(tactile), 6, -1)  # (N, 6, 16)
+        out = []
+        tactile = tactile.transpose(1, 0, 2).reshape(6, -1)  # (6, N * 16)
+        for name, x in (("joints", joints.T), ("tactile", tactile)):  # (channels, samples)
+            x = x.astype(np.float64)
+            q = TACTILE_QUANTILE if name == "tactile" else 0.0
+            lo, hi = np.quantile(x, q, axis=1), np.quantile(x, 1 - q, axis=1)
+            mid, half = (lo + hi) / 2, np.maximum(hi - lo, MIN_RANGE[name]) / 2
+            half = half / (1 - 2 * MARGIN)  # the demos' range -> [MARGIN, 1 - MARGIN]
+            out += [mid - half, mid + half]
+        return cls(*out)
+
+    def to_dict(self) -> dict:
+        """Plain tensors, for a checkpoint (loadable with ``torch.load(weights_only=True)``)."""
+        return {k: getattr(self, k).clone() for k in _BOUND_KEYS}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Bounds":
+        missing = [k for k in _BOUND_KEYS if k not in d]
+        if missing:
+            raise ValueError(f"bounds: missing {missing}")
+        return cls(*(d[k] for k in _BOUND_KEYS))
+
+    # ---- scaling: raw sensor units <-> [0, 1] --------------------------------------------------
+    def scale_image(self, image) -> torch.Tensor:
+        """uint8 (..., H, W, 3) -> float (..., 3, H, W) in [0, 1]."""
+        x = torch.as_tensor(np.asarray(image))
+        if x.dtype != torch.uint8 or x.shape[-1] != 3:
+            raise ValueError(
+                f"image: expected uint8 (..., H, W, 3), got {x.dtype} {tuple(x.shape)}"
+            )
+        return x.movedim(-1, -3).float() / 255.0
+
+    def scale_joints(self, joints, clip: bool = False) -> torch.Tensor:
+        """Joints (..., 8) in rad / m -> [0, 1] (the demos' range -> [0.1, 0.9])."""
+        x = torch.as_tensor(np.asarray(joints, dtype=np.float32))
+        if x.shape[-1:] != (8,):
+            raise ValueError(f"joints: expected shape (..., 8), got {tuple(x.shape)}")
+        y = (x - self.joints_lo) / (self.joints_hi - self.joints_lo)
+        return y.clamp(0, 1) if clip else y
+
+    def unscale_joints(self, joints) -> torch.Tensor:
+        """[0, 1] -> joints in rad / m: the inverse of ``scale_joints``."""
+        return joints * (self.joints_hi - self.joints_lo) + self.joints_lo
+
+    def scale_tactile(self, tactile, clip: bool = False) -> torch.Tensor:
+        """Readings (..., 2, 4, 4, 3) in N -> (..., 6, 4, 4) in [0, 1] (channel finger*3+axis)."""
+        x = torch.as_tensor(np.asarray(tactile, dtype=np.float32))
+        if x.shape[-4:] != (2, 4, 4, 3):
+            raise ValueError(f"tactile: expected shape (..., 2, 4, 4, 3), got {tuple(x.shape)}")
+        x = x.movedim(-1, -3).reshape(*x.shape[:-4], 6, 4, 4)  # (..., 6, 4, 4)
+        lo, hi = self.tactile_lo[:, None, None], self.tactile_hi[:, None, None]
+        y = (x - lo) / (hi - lo)
+        return y.clamp(0, 1) if clip else y
+
+    def unscale_tactile(self, tactile) -> torch.Tensor:
+        """(..., 6, 4, 4) in [0, 1] -> readings (..., 2, 4, 4, 3) in N: the inverse."""
+        lo, hi = self.tactile_lo[:, None, None], self.tactile_hi[:, None, None]
+        x = tactile * (hi - lo) + lo
+        return x.reshape(*x.shape[:-3], 2, 3, 4, 4).movedim(-3, -1)
+
+
+_BOUND_KEYS = ("joints_lo", "joints_hi", "tactile_lo", "tactile_hi")
+
+
+class DemoDataset(torch.utils.data.Dataset):
+    """Demo sequences scaled to [0, 1], for training: ``dataset[i]`` is a dict of
+    ``image`` (T, 3, 64, 64), ``tactile`` (T, 6, 4, 4) and ``joints`` (T, 8), float32.
+
+    ``bounds`` default to ``Bounds.fit`` on these demos (the training set); pass the training
+    set's bounds to a validation set. ``batch(indices)`` stacks several sequences at once (what the
+    trainer uses; images stay uint8 in memory until then: 36 demos take 88 MB).
+    """
+
+    def __init__(self, files, bounds: Bounds | None = None):
+        self.files = [Path(f) for f in files]
+        if not self.files:
+            raise ValueError("DemoDataset: no demo files given")
+        demos = [load_demo(f) for f in self.files]
+        first = demos[0]
+        for f, d in zip(self.files[1:], demos[1:], strict=True):
+            for k in ("image", "tactile", "joints"):
+                if d[k].shape != first[k].shape:
+                    raise ValueError(
+                        f"{f}: field {k!r} has shape {d[k].shape}, but {self.files[0].name} has "
+                        f"{first[k].shape}: all demos must have the same length and sizes"
+                    )
+            if d["scene_version"] != first["scene_version"]:
+                raise ValueError(
+                    f"{f}: recorded with scene version {d['scene_version']!r}, "
+                    f"{self.files[0].name} with {first['scene_version']!r}: re-collect the demos"
+                )
+        self.bounds = bounds if bounds is not None else Bounds.fit(demos)
+        self.bag_states = [d["bag_state"] for d in demos]
+        self.seeds = [d["seed"] for d in demos]
+        self.scene_version = first["scene_version"]
+        self._image = torch.from_numpy(np.stack([d["image"] for d in demos]))  # (N,T,H,W,3) u8
+        self._tactile = self.bounds.scale_tactile(np.stack([d["tactile"] for d in demos]))
+        self._joints = self.bounds.scale_joints(np.stack([d["joints"] for d in demos]))
+        # what the demos commanded beyond what the joints then reached: the mean of
+        # action_t - joints_{t+1}, per joint (rad, m). ~0 for the stiff arm servos; about -3 mm
+        # for the gripper, commanded shut (0) while its fingers stop on the 3 mm puller.
+        gaps = np.concatenate([d["action"][:-1] - d["joints"][1:] for d in demos])  # (N, 8)
+        self.command_offset = torch.from_numpy(gaps.mean(axis=0).astype(np.float32))  # (8,)
+
+    def __len__(self) -> int:
+        return len(self.files)
+
+    def __getitem__(self, i: int) -> dict:
+        return {k: v[0] for k, v in self.batch([i]).items()}
+
+    def batch(self, indices) -> dict:
+        """Sequences ``indices`` stacked: image (B, T, 3, H, W), tactile (B, T, 6, 4, 4), joints
+        (B, T, 8), all float32 in [0, 1] (tactile and joints of a validation set may stray beyond
+        it slightly; they are clipped)."""
+        idx = torch.as_tensor(indices, dtype=torch.long)
+        image = self._image[idx].permute(0, 1, 4, 2, 3).float().div_(255.0)
+        return {
+            "image": image.contiguous(),
+            "tactile": self._tactile[idx].clamp(0, 1),
+            "joints": self._joints[idx].clamp(0, 1),
+        }
+
+
+def add_noise(batch: dict, image_std: float, joints_std: float, generator=None) -> dict:
+    """Input noise for robustness (Gaussian, in [0, 1] units, clipped back to [0, 1]) on images and
+    joints; tactility and the targets stay clean. Returns a new dict."""
+    out = dict(batch)
+    for k, std in (("image", image_std), ("joints", joints_std)):
+        if std > 0:
+            x = batch[k]
+            noise = torch.randn(x.shape, generator=generator, dtype=x.dtype) * std
+            out[k] = (x + noise).clamp_(0, 1)
+    return out

@@ -52,7 +52,10 @@ def _hinge_rot(phi: float) -> np.ndarray:
 
 
 class ScriptedExpert:
-    """Privileged scripted controller for ``UnzipEnv``; ``act()`` gives the next (8,) action."""
+    """Privileged scripted controller for ``UnzipEnv``; ``act()`` gives the next (8,) action.
+
+    Like every policy here it accepts ``act(obs)``; it ignores the observation (it reads the
+    simulator's privileged state instead)."""
 
     def __init__(self, env, pull_speed: float = PULL_SPEED):
         self.env = env
@@ -106,7 +109,7 @@ class ScriptedExpert:
         rot = rot @ _hinge_rot(phi)
         return pos + rot @ self.corr_pos, rot @ self.corr_rot
 
-    def act(self) -> np.ndarray:
+    def act(self, obs=None) -> np.ndarray:
         env, d = self.env, self.env.data
         if self._episode != id(env.case) or env.tick == 0:
             self._start()
@@ -156,7 +159,7 @@ class StraightPull(ScriptedExpert):
         super().__init__(env, pull_speed)
         self.angle = angle
 
-    def act(self) -> np.ndarray:
+    def act(self, obs=None) -> np.ndarray:
         env = self.env
         if self._episode != id(env.case) or env.tick == 0:
             self._start()
@@ -173,10 +176,15 @@ class StraightPull(ScriptedExpert):
         return self._send(self.ik.solve(self.q_cmd, tcp_pos, tcp_rot, iters=8))
 
 
-def run_episode(env, policy, seed: int, bag_state: str, record: bool = False) -> dict:
-    """Roll out ``policy`` (an object with ``act()``) for one trial; returns the summary (and the
-    per-tick arrays when ``record``)."""
+def run_episode(
+    env, policy, seed: int, bag_state: str, record: bool = False, max_ticks: int | None = None
+) -> dict:
+    """Roll out ``policy`` (an object with ``act(obs)``, and ``reset()`` if it keeps a state) for
+    one trial; returns the summary (and the per-tick arrays when ``record``). ``max_ticks`` cuts
+    the trial short (tests, the fast mode)."""
     obs, info = env.reset(seed=seed, options={"bag_state": bag_state})
+    if hasattr(policy, "reset"):
+        policy.reset()
     frames = {
         "image": [obs["image"]],
         "tactile": [obs["tactile"]],
@@ -187,7 +195,7 @@ def run_episode(env, policy, seed: int, bag_state: str, record: bool = False) ->
     }
     jammed_ticks = 0
     while True:
-        a = policy.act()
+        a = policy.act(obs)
         obs, reward, terminated, truncated, info = env.step(a)
         jammed_ticks += info["jammed"]
         if record:
@@ -196,7 +204,7 @@ def run_episode(env, policy, seed: int, bag_state: str, record: bool = False) ->
             frames["action"].append(a)
             frames["load"].append(info["load"])
             frames["progress"].append(info["progress"])
-        if terminated or truncated:
+        if terminated or truncated or (max_ticks is not None and info["tick"] >= max_ticks):
             break
     out = {
         "seed": seed,

@@ -87,7 +87,7 @@ class Replay:
     def __init__(self, env, actions):
         self.env, self.actions = env, list(actions)
 
-    def act(self):
+    def act(self, obs=None):
         return self.actions[min(self.env.tick, len(self.actions) - 1)]
 
 

@@ -119,6 +119,56 @@ class MeshcatViewer:
             proc.wait()
 
 
+class HtmlRecorder:
+    """Collects snapshots of ``env`` (one per ``snapshot()`` call) and writes them as one
+    self-contained meshcat HTML animation; several episodes can follow one another in one file.
+
+        rec = HtmlRecorder(env, framerate=10)
+        obs, info = env.reset(...); rec.snapshot()
+        ... env.step(...); rec.snapshot() ...
+        rec.save("out/episode.html")
+    """
+
+    def __init__(self, env, framerate: int = 10, viewer: MeshcatViewer | None = None):
+        self.env = env
+        self.own = viewer is None
+        self.viewer = viewer or MeshcatViewer(env)
+        self.root = self.viewer.vis["zipdpl"]
+        self.root["cloth"].delete()
+        self.framerate = framerate
+        self.frames: list = []  # (cloth path, transforms)
+
+    def snapshot(self):
+        """Record the simulation's current state as the next frame."""
+        k = len(self.frames)
+        name = f"cloth/f{k:04d}"
+        self.root[name].set_object(self.viewer._cloth(), self.viewer.cloth_material)
+        self.root[name].set_property("visible", k == 0)
+        self.frames.append((name, self.viewer.transforms()))
+
+    def save(self, path) -> Path:
+        """Write the animation of every frame so far; returns the path."""
+        vis, frames = self.viewer.vis, self.frames
+        anim = meshcat.animation.Animation(default_framerate=self.framerate)
+        for k, (_name, tfs) in enumerate(frames):
+            with anim.at_frame(vis, k) as fr:
+                for p, t in tfs:
+                    fr["zipdpl"][p].set_transform(t)
+                for kk in {k - 1, k, k + 1} & set(range(len(frames))):
+                    fr["zipdpl"][frames[kk][0]].set_property("visible", "boolean", kk == k)
+        vis.set_animation(anim, play=True, repetitions=1)
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(vis.static_html())
+        tmp.replace(path)
+        return path
+
+    def close(self):
+        if self.own:
+            self.viewer.close()
+
+
 def record_html(
     env,
     policy,
@@ -129,44 +179,22 @@ def record_html(
     max_ticks: int | None = None,
     viewer: MeshcatViewer | None = None,
 ) -> Path:
-    """Run one episode with ``policy`` (an object with ``act()``, e.g. ScriptedExpert(env)) and
+    """Run one episode with ``policy`` (an object with ``act(obs)``, e.g. ScriptedExpert(env)) and
     write it as a self-contained meshcat HTML animation (one frame every ``every`` ticks) to
     ``path``."""
-    env.reset(seed=seed, options={"bag_state": bag_state})
-    own = viewer is None
-    viewer = viewer or MeshcatViewer(env)
-    root = viewer.vis["zipdpl"]
-    root["cloth"].delete()
-    anim = meshcat.animation.Animation(default_framerate=20 // every)
-    frames = []
-
-    def snapshot():
-        k = len(frames)
-        name = f"cloth/f{k:03d}"
-        root[name].set_object(viewer._cloth(), viewer.cloth_material)
-        root[name].set_property("visible", k == 0)
-        frames.append((name, viewer.transforms()))
-
-    snapshot()
+    obs, _ = env.reset(seed=seed, options={"bag_state": bag_state})
+    if hasattr(policy, "reset"):
+        policy.reset()
+    rec = HtmlRecorder(env, framerate=20 // every, viewer=viewer)
+    rec.snapshot()
     tick = 0
     while True:
-        obs, r, term, trunc, info = env.step(policy.act())
+        obs, r, term, trunc, info = env.step(policy.act(obs))
         tick += 1
         if tick % every == 0 or term or trunc:
-            snapshot()
+            rec.snapshot()
         if term or trunc or (max_ticks is not None and tick >= max_ticks):
             break
-    for k, (_name, tfs) in enumerate(frames):
-        with anim.at_frame(viewer.vis, k) as fr:
-            for p, t in tfs:
-                fr["zipdpl"][p].set_transform(t)
-            for kk in {k - 1, k, k + 1} & set(range(len(frames))):
-                fr["zipdpl"][frames[kk][0]].set_property("visible", "boolean", kk == k)
-    viewer.vis.set_animation(anim, play=True, repetitions=1)
-    html = viewer.vis.static_html()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(html)
-    if own:
-        viewer.close()
+    path = rec.save(path)
+    rec.close()
     return path

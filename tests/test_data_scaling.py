@@ -1,0 +1,143 @@
+"""Training data: scaling to [0, 1] against numpy, the split by demo, input noise, clear errors."""
+
+import numpy as np
+import pytest
+import torch
+from tiny import make_tiny_demos
+
+from zipdpl.data import (
+    MARGIN,
+    Bounds,
+    DemoDataset,
+    add_noise,
+    find_demos,
+    load_demo,
+    save_demo,
+    split_demos,
+)
+
+
+@pytest.fixture(scope="module")
+def demos(tmp_path_factory):
+    return make_tiny_demos(tmp_path_factory.mktemp("demos"))
+
+
+def test_joint_bounds_map_the_demo_range_to_margins(demos):
+    files = find_demos(demos)
+    raw = np.concatenate([load_demo(f)["joints"] for f in files]).astype(np.float64)
+    ds = DemoDataset(files)
+    y = ds.bounds.scale_joints(raw).double().numpy()
+    lo, hi = raw.min(0), raw.max(0)
+    moving = hi - lo > 1e-3  # the arm joints; the gripper barely moves
+    assert moving[:7].all() and not moving[7]
+    # an independent computation: the min maps to MARGIN, the max to 1 - MARGIN
+    np.testing.assert_allclose(y.min(0)[moving], MARGIN, atol=1e-5)
+    np.testing.assert_allclose(y.max(0)[moving], 1 - MARGIN, atol=1e-5)
+    # the near-constant gripper gets the minimum range, centred: about 0.5, no division by ~0
+    assert np.all(np.abs(y[:, 7] - 0.5) < 0.05)
+
+
+def test_round_trip_and_channel_layout(demos):
+    files = find_demos(demos)
+    ds = DemoDataset(files)
+    b = ds.bounds
+    d = load_demo(files[1])
+    j = b.scale_joints(d["joints"])
+    np.testing.assert_allclose(b.unscale_joints(j).numpy(), d["joints"], atol=1e-6)
+    t = b.scale_tactile(d["tactile"])  # (T, 6, 4, 4)
+    np.testing.assert_allclose(b.unscale_tactile(t).numpy(), d["tactile"], atol=1e-5)
+    # channel finger * 3 + axis, by hand with numpy: finger 1, axis 2 (shear_2) is channel 5
+    lo, hi = b.tactile_lo[5].item(), b.tactile_hi[5].item()
+    want = (d["tactile"][:, 1, :, :, 2] - lo) / (hi - lo)
+    np.testing.assert_allclose(t[:, 5].numpy(), want, atol=1e-5)
+    item = ds[1]
+    assert item["image"].shape == (20, 3, 64, 64) and item["image"].dtype == torch.float32
+    np.testing.assert_allclose(
+        item["image"][3, 0].numpy(), d["image"][3, :, :, 0] / 255.0, atol=1e-6
+    )
+
+
+def test_constant_channel_does_not_divide_by_zero():
+    demo = {
+        "joints": np.tile(np.arange(8, dtype=np.float32), (10, 1)),  # every joint constant
+        "tactile": np.zeros((10, 2, 4, 4, 3), np.float32),  # no contact at all
+    }
+    b = Bounds.fit([demo])
+    assert torch.isfinite(b.scale_joints(demo["joints"])).all()
+    np.testing.assert_allclose(b.scale_joints(demo["joints"]).numpy(), 0.5, atol=2e-4)  # float32
+    np.testing.assert_allclose(b.scale_tactile(demo["tactile"]).numpy(), 0.5, atol=1e-6)
+
+
+def test_bounds_survive_a_checkpoint_dict(demos):
+    b = DemoDataset(find_demos(demos)).bounds
+    b2 = Bounds.from_dict(b.to_dict())
+    x = np.random.default_rng(0).normal(size=(4, 8)).astype(np.float32)
+    assert torch.equal(b.scale_joints(x), b2.scale_joints(x))
+    with pytest.raises(ValueError, match="hi > lo"):
+        Bounds(np.ones(8), np.ones(8), np.zeros(6), np.ones(6))
+
+
+def test_split_by_demo_one_per_state(demos):
+    files = find_demos(demos)
+    train, val = split_demos(files, 3, seed=0)
+    assert len(val) == 3 and len(train) == 3 and not set(train) & set(val)
+    assert sorted(load_demo(f)["bag_state"] for f in val) == ["i", "ii", "iii"]
+    assert split_demos(files, 3, seed=0) == (train, val)  # deterministic
+    assert split_demos(files, 0) == (files, [])
+    with pytest.raises(ValueError, match="val: expected an integer from 0 to 5"):
+        split_demos(files, 6)
+
+
+def test_noise_on_inputs_only_and_clipped():
+    batch = {
+        "image": torch.full((2, 5, 3, 64, 64), 0.5),
+        "joints": torch.full((2, 5, 8), 0.5),
+        "tactile": torch.full((2, 5, 6, 4, 4), 0.5),
+    }
+    g = torch.Generator().manual_seed(0)
+    noisy = add_noise(batch, 0.02, 0.3, generator=g)
+    assert torch.equal(batch["image"], torch.full_like(batch["image"], 0.5))  # not in place
+    assert torch.equal(noisy["tactile"], batch["tactile"])  # tactility is left clean
+    assert abs(noisy["image"].std().item() - 0.02) < 0.002
+    assert noisy["joints"].min() >= 0 and noisy["joints"].max() <= 1  # 0.3 std clips at 0, 1
+
+
+def test_errors_for_bad_folders_and_files(tmp_path, demos):
+    with pytest.raises(ValueError, match="no such folder of demos"):
+        find_demos(tmp_path / "nope")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(ValueError, match="no demo files"):
+        find_demos(tmp_path / "empty")
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    np.savez(foreign / "x.npz", weights=np.zeros(3))
+    with pytest.raises(ValueError, match="missing field"):
+        DemoDataset(find_demos(foreign))
+    trunc = tmp_path / "trunc"
+    trunc.mkdir()
+    raw = (demos / sorted(p.name for p in demos.iterdir())[0]).read_bytes()
+    (trunc / "t.npz").write_bytes(raw[: len(raw) // 2])
+    with pytest.raises(ValueError, match="truncated or foreign"):
+        DemoDataset(find_demos(trunc))
+
+
+def test_mismatched_demos_are_refused(tmp_path, demos):
+    files = find_demos(demos)
+    d = load_demo(files[0])
+    short = {k: (v[:10] if isinstance(v, np.ndarray) else v) for k, v in d.items()}
+    save_demo(tmp_path / "short.npz", **short)
+    with pytest.raises(ValueError, match="same length"):
+        DemoDataset([files[1], tmp_path / "short.npz"])
+    save_demo(tmp_path / "old.npz", **{**d, "scene_version": "0"})
+    with pytest.raises(ValueError, match="scene version"):
+        DemoDataset([files[1], tmp_path / "old.npz"])
+
+
+def test_command_offset_is_the_gripper_squeeze(demos):
+    ds = DemoDataset(find_demos(demos))
+    off = ds.command_offset.numpy()
+    # by hand: the demos command the gripper shut (0) while it measures ~3 mm on the puller
+    d = load_demo(find_demos(demos)[0])
+    assert np.all(d["action"][:, 7] == 0) and np.all(np.abs(d["joints"][:, 7] - 0.003) < 2e-4)
+    assert -0.0032 < off[7] < -0.0028
+    assert np.all(np.abs(off[:7]) < 5e-3)

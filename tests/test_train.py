@@ -1,0 +1,146 @@
+"""Training: the loss falls at tiny size, a resumed run equals an unbroken one bit for bit, a NaN
+stops the run with the last good checkpoint kept, checkpoints load safely or fail clearly."""
+
+import pickle
+
+import pytest
+import torch
+from tiny import make_tiny_demos, tiny_checkpoint, tiny_config
+
+import zipdpl.train as train_mod
+from zipdpl.policy import Policy
+from zipdpl.train import (
+    TrainingDiverged,
+    load_checkpoint,
+    model_from_checkpoint,
+    read_log,
+    save_checkpoint,
+    train,
+)
+
+
+@pytest.fixture(scope="module")
+def demos(tmp_path_factory):
+    return make_tiny_demos(tmp_path_factory.mktemp("demos"))
+
+
+def test_loss_decreases(demos, tmp_path):
+    tc = tiny_config(demos, tmp_path, epochs=25, lr=1e-2, val_demos=3, val_every=5)
+    train(tc, progress_bar=False)
+    rows = read_log(tmp_path / "log.jsonl")
+    assert [r["epoch"] for r in rows] == list(range(25))
+    first, last = rows[0], rows[-1]
+    for term in ("image", "tactile", "joints"):
+        assert last[term] < 0.95 * first[term], term
+    assert "val_total" in last and (tmp_path / "loss.png").stat().st_size > 1000
+    # alpha per epoch, from the schedule (1e-4 at epoch 0, 0.1 from alpha_end_epoch = 2 on)
+    assert rows[0]["alpha"] == pytest.approx(1e-4) and rows[2]["alpha"] == pytest.approx(0.1)
+
+
+def test_same_seed_same_weights(demos, tmp_path):
+    a = tiny_checkpoint(demos, tmp_path / "a", epochs=2)
+    b = tiny_checkpoint(demos, tmp_path / "b", epochs=2)
+    c = tiny_checkpoint(demos, tmp_path / "c", epochs=2, seed=1)
+    wa, wb, wc = (load_checkpoint(p)["model"] for p in (a, b, c))
+    assert all(torch.equal(wa[k], wb[k]) for k in wa)
+    assert not all(torch.equal(wa[k], wc[k]) for k in wa)
+
+
+def test_resume_after_a_kill_is_exact(demos, tmp_path):
+    whole = tiny_checkpoint(demos, tmp_path / "whole", epochs=5)
+
+    def kill_at_3(epoch, model, row):
+        if epoch == 3:  # after epoch 3's log row, before its checkpoint: a kill mid-run
+            raise KeyboardInterrupt
+
+    tc = tiny_config(demos, tmp_path / "broken", epochs=5)
+    with pytest.raises(KeyboardInterrupt):
+        train(tc, progress_bar=False, on_epoch=kill_at_3)
+    assert load_checkpoint(tmp_path / "broken" / "checkpoint.pt")["epoch"] == 3
+    _, resumed = train(tc, resume=True, progress_bar=False)
+    w1, w2 = load_checkpoint(whole), load_checkpoint(resumed)
+    assert w2["epoch"] == 5
+    assert all(torch.equal(w1["model"][k], w2["model"][k]) for k in w1["model"])
+    r1 = read_log(tmp_path / "whole" / "log.jsonl")
+    r2 = read_log(tmp_path / "broken" / "log.jsonl")
+    assert [r["epoch"] for r in r2] == [0, 1, 2, 3, 4]  # epoch 3 logged once, not twice
+    assert [r["total"] for r in r1] == [r["total"] for r in r2]
+
+
+def test_resume_refuses_other_settings(demos, tmp_path):
+    tiny_checkpoint(demos, tmp_path, epochs=1)
+    with pytest.raises(ValueError, match="variant D .* you asked for variant B"):
+        train(tiny_config(demos, tmp_path, variant="B", epochs=2), resume=True, progress_bar=False)
+    with pytest.raises(ValueError, match="changed settings .*lr"):
+        train(tiny_config(demos, tmp_path, epochs=2, lr=0.01), resume=True, progress_bar=False)
+
+
+def test_nan_stops_the_run_and_keeps_the_last_good_checkpoint(demos, tmp_path, monkeypatch):
+    real = train_mod.combined_loss
+    calls = []
+
+    def poisoned(out, *args, **kw):
+        terms = real(out, *args, **kw)
+        calls.append(1)
+        if len(calls) > 4:  # 2 batches per epoch: epochs 0 and 1 are fine, epoch 2 turns NaN
+            terms.tactile = terms.tactile * float("nan")
+            terms.total = terms.total + terms.tactile
+        return terms
+
+    monkeypatch.setattr(train_mod, "combined_loss", poisoned)
+    with pytest.raises(
+        TrainingDiverged, match="'tactile' became nan at epoch 2.*epoch 2\\) is kept"
+    ):
+        train(tiny_config(demos, tmp_path, epochs=5), progress_bar=False)
+    ck = load_checkpoint(tmp_path / "checkpoint.pt")
+    assert ck["epoch"] == 2
+    assert all(torch.isfinite(v).all() for v in ck["model"].values())
+
+
+def test_checkpoint_contents(demos, tmp_path):
+    ck = load_checkpoint(tiny_checkpoint(demos, tmp_path, epochs=1))
+    for k in ("model", "optimizer", "epoch", "alpha", "config", "bounds", "version", "rng"):
+        assert k in ck, k
+    assert ck["variant"] == "D" and ck["config"]["hidden"] == 16
+    assert sorted(ck["demo_seeds"]) == [0, 1, 2, 3, 4, 5]
+    model, bounds = model_from_checkpoint(ck)
+    assert model.cfg.bins == 50 and bounds.joints_lo.shape == (8,)
+    assert not any(p.name.endswith(".tmp") for p in tmp_path.iterdir())  # atomic writes
+
+
+class Boom:
+    def __reduce__(self):
+        return (print, ("this must never run",))
+
+
+@pytest.mark.filterwarnings("ignore:Detected pickle protocol")
+def test_safe_loading_and_clear_errors(demos, tmp_path, capsys):
+    path = tiny_checkpoint(demos, tmp_path / "run", epochs=1)
+    raw = path.read_bytes()
+    bad = tmp_path / "truncated.pt"
+    bad.write_bytes(raw[: len(raw) // 3])
+    with pytest.raises(ValueError, match="corrupted, truncated or foreign"):
+        load_checkpoint(bad)
+    evil = tmp_path / "evil.pt"
+    torch.save({"format": "zipdpl-checkpoint", "x": Boom()}, evil, pickle_protocol=2)
+    with pytest.raises(ValueError, match="not a readable zipdpl checkpoint"):
+        load_checkpoint(evil)
+    assert "must never run" not in capsys.readouterr().out
+    other = tmp_path / "other.pt"
+    with open(other, "wb") as f:
+        pickle.dump({"weights": [1, 2]}, f)
+    with pytest.raises(ValueError):
+        load_checkpoint(other)
+    plain = tmp_path / "plain.pt"
+    torch.save({"weights": torch.zeros(2)}, plain)
+    with pytest.raises(ValueError, match="not a zipdpl checkpoint"):
+        load_checkpoint(plain)
+    with pytest.raises(ValueError, match="checkpoint of variant D, expected B"):
+        Policy.from_checkpoint(path, variant="B")
+    ck = load_checkpoint(path)
+    ck["config"]["hidden"] = 32  # weights of one shape, a config of another
+    save_checkpoint(tmp_path / "shape.pt", ck)
+    with pytest.raises(ValueError, match="do not fit the stored config"):
+        Policy.from_checkpoint(tmp_path / "shape.pt")
+    with pytest.raises(ValueError, match="no such checkpoint"):
+        load_checkpoint(tmp_path / "missing.pt")

@@ -1,0 +1,44 @@
+"""Tiny training data and models for the training, policy and evaluation tests (seconds, CPU)."""
+
+from pathlib import Path
+
+from zipdpl.data import load_demo, save_demo
+from zipdpl.train import TrainConfig, train
+
+SAMPLE = Path(__file__).resolve().parents[1] / "data" / "sample" / "demos"
+TICKS = 20
+#: a small model: the same blocks, fewer channels, units and bins
+TINY = {"conv_channels": (4, 4), "hidden": 16, "bins": 50, "tactile_features": 4}
+
+
+def make_tiny_demos(folder, n: int = 6, ticks: int = TICKS) -> Path:
+    """The first ``ticks`` ticks of ``n`` sample demos (two per bag state), saved to ``folder``."""
+    folder = Path(folder)
+    for f in sorted(SAMPLE.glob("*.npz"))[:n]:
+        d = load_demo(f)
+        for k in ("image", "tactile", "joints", "action", "load", "progress"):
+            d[k] = d[k][:ticks]
+        save_demo(folder / f.name, **d)
+    return folder
+
+
+def tiny_config(data, out, variant: str = "D", **kw) -> TrainConfig:
+    base = dict(
+        variant=variant,
+        overrides=dict(TINY),
+        data=str(data),
+        out=str(out),
+        epochs=3,
+        batch_size=3,
+        val_demos=0,
+        checkpoint_every=1,
+        alpha_end_epoch=2,
+        threads=1,
+    )
+    base.update(kw)
+    return TrainConfig(**base)
+
+
+def tiny_checkpoint(data, out, variant: str = "D", **kw) -> Path:
+    _, path = train(tiny_config(data, out, variant, **kw), progress_bar=False)
+    return path

@@ -1,0 +1,269 @@
+"""Evaluation by closed-loop trials, with the paper's protocol and its Tables I and II.
+
+Paper, Sec. IV-D: for each of the three initial bag states, 30 trials; a trial succeeds if the bag
+is unzipped within 10 s. Table I gives the success rate per state and over all; Table II the maximum
+and average load on the fingertips, over successful trials.
+
+    python -m zipdpl evaluate --checkpoint data/sample/checkpoints/D.pt --trials 30 --seed 1000 \\
+        --workers 2 --json out/eval_D.json
+
+Here a trial is ``run_episode`` (zipdpl/sim/expert.py) with a ``Policy``: 200 ticks at 20 Hz, ended
+early by success (progress >= 0.98) or a dropped puller. Seeds: trial k of every state uses seed
+``seed + k``; evaluation refuses seeds that made the checkpoint's demonstrations. Loads per state:
+``load_max`` is the mean over successful trials of each trial's largest load, ``load_mean`` the mean
+of each trial's average load (N, the force of the pads on the puller), as the paper reports "max"
+and "avg". ``--workers`` runs trials in parallel processes (one torch thread each).
+"""
+
+import argparse
+import csv
+import json
+import multiprocessing as mp
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+import zipdpl
+from zipdpl.sim.bag_states import BAG_STATES
+
+DEFAULT_SEED = 1000  # demos are collected from seed 0 up; evaluation seeds start well above them
+
+
+def _trial(env, policy, seed, state, max_ticks):
+    from zipdpl.sim.expert import run_episode
+
+    r = run_episode(env, policy, seed, state, max_ticks=max_ticks)
+    return {k: (v.item() if isinstance(v, np.generic) else v) for k, v in r.items()}
+
+
+# Worker processes: each builds its own simulator and policy once.
+_worker = {}
+
+
+def _init_worker(checkpoint, command_offset, max_ticks):
+    import torch
+
+    torch.set_num_threads(1)
+    from zipdpl.policy import Policy
+    from zipdpl.sim import UnzipEnv
+
+    _worker["env"] = UnzipEnv()
+    _worker["policy"] = Policy.from_checkpoint(
+        checkpoint, command_offset=command_offset, keep_history=False
+    )
+    _worker["max_ticks"] = max_ticks
+
+
+def _run_job(job):
+    seed, state = job
+    return _trial(_worker["env"], _worker["policy"], seed, state, _worker["max_ticks"])
+
+
+def evaluate(
+    checkpoint,
+    trials: int = 30,
+    seed: int = DEFAULT_SEED,
+    workers: int = 1,
+    states=BAG_STATES,
+    max_ticks: int | None = None,
+    command_offset: bool = True,
+    progress_bar: bool = True,
+) -> dict:
+    """Run ``trials`` closed-loop trials per bag state; returns the results (``summarise``)."""
+    from zipdpl.train import load_checkpoint
+
+    for name, v in (("trials", trials), ("workers", workers)):
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise ValueError(f"{name}: expected an integer >= 1, got {v!r}")
+    states = list(states)
+    for s in states:
+        if s not in BAG_STATES:
+            raise ValueError(f"states: expected bag states among {BAG_STATES}, got {s!r}")
+    ckpt = load_checkpoint(checkpoint)
+    seeds = list(range(seed, seed + trials))
+    overlap = sorted(set(seeds) & set(ckpt.get("demo_seeds", [])))
+    if overlap:
+        raise ValueError(
+            f"seeds {seeds[0]}..{seeds[-1]} overlap the seeds of the checkpoint's demonstrations "
+            f"({overlap[:5]}{' ...' if len(overlap) > 5 else ''}): choose another --seed"
+        )
+    jobs = [(s, st) for st in states for s in seeds]
+    t0 = time.time()
+    bar = tqdm(total=len(jobs), desc=f"evaluate {ckpt['variant']}", disable=not progress_bar)
+    rows = []
+    if workers == 1:
+        _init_worker(checkpoint, command_offset, max_ticks)
+        for job in jobs:
+            rows.append(_run_job(job))
+            bar.update(1)
+        _worker["env"].close()
+        _worker.clear()
+    else:
+        ctx = mp.get_context("spawn")  # a fresh interpreter per worker: no forked torch threads
+        with ctx.Pool(
+            workers, initializer=_init_worker, initargs=(str(checkpoint), command_offset, max_ticks)
+        ) as pool:
+            for r in pool.imap_unordered(_run_job, jobs):
+                rows.append(r)
+                bar.update(1)
+    bar.close()
+    order = {st: i for i, st in enumerate(states)}
+    rows.sort(key=lambda r: (order[r["bag_state"]], r["seed"]))
+    out = summarise(rows, states)
+    out.update(
+        {
+            "checkpoint": str(checkpoint),
+            "variant": ckpt["variant"],
+            "epoch": ckpt["epoch"],
+            "trials_per_state": trials,
+            "seeds": [seeds[0], seeds[-1]],
+            "max_ticks": max_ticks,
+            "command_offset": command_offset,
+            "workers": workers,
+            "wall_s": round(time.time() - t0, 1),
+            "zipdpl_version": zipdpl.__version__,
+        }
+    )
+    return out
+
+
+def summarise(rows: list[dict], states=BAG_STATES) -> dict:
+    """Per-state and overall success rate, and loads over successful trials (Tables I and II)."""
+
+    def block(rs):
+        ok = [r for r in rs if r["success"]]
+        return {
+            "trials": len(rs),
+            "successes": len(ok),
+            "success_rate": len(ok) / len(rs) if rs else float("nan"),
+            "dropped": sum(r["dropped"] for r in rs),
+            "mean_progress": float(np.mean([r["progress"] for r in rs])) if rs else float("nan"),
+            "load_max": float(np.mean([r["load_max"] for r in ok])) if ok else None,
+            "load_mean": float(np.mean([r["load_mean"] for r in ok])) if ok else None,
+            "load_max_std": float(np.std([r["load_max"] for r in ok])) if ok else None,
+            "load_mean_std": float(np.std([r["load_mean"] for r in ok])) if ok else None,
+        }
+
+    return {
+        "states": {st: block([r for r in rows if r["bag_state"] == st]) for st in states},
+        "overall": block(rows),
+        "rows": rows,
+    }
+
+
+def format_table(res: dict) -> str:
+    """Tables I and II as Markdown, with the seeds used."""
+    states = list(res["states"])
+    name = res.get("variant", "?")
+    head = "| Model | " + " | ".join(f"({s})" for s in states) + " | Total |"
+    sep = "|---" * (len(states) + 2) + "|"
+
+    def pct(b):
+        return f"{100 * b['success_rate']:.1f} % ({b['successes']}/{b['trials']})"
+
+    t1 = [
+        "Table I: success rate per initial bag state",
+        "",
+        head,
+        sep,
+        f"| {name} | "
+        + " | ".join(pct(res["states"][s]) for s in states)
+        + f" | {pct(res['overall'])} |",
+    ]
+
+    def load(b):
+        if b["load_max"] is None:
+            return "- | -"
+        return f"{b['load_max']:.1f} | {b['load_mean']:.1f}"
+
+    t2 = [
+        "Table II: fingertip load over successful trials, N (max: mean of each trial's maximum; "
+        "avg: mean of each trial's average)",
+        "",
+        "| Model | " + " | ".join(f"({s}) max | ({s}) avg" for s in states) + " |",
+        "|---" * (2 * len(states) + 1) + "|",
+        f"| {name} | " + " | ".join(load(res["states"][s]) for s in states) + " |",
+    ]
+    seeds = res.get("seeds")
+    foot = (
+        f"{res.get('trials_per_state')} trials per state, seeds {seeds[0]}-{seeds[1]} in each "
+        f"state; checkpoint {res.get('checkpoint')} (epoch {res.get('epoch')})"
+        + (f"; trials cut at {res['max_ticks']} ticks" if res.get("max_ticks") else "")
+        if seeds
+        else ""
+    )
+    return "\n".join(t1 + [""] + t2 + ["", foot])
+
+
+def write_results(res: dict, json_path=None, csv_path=None):
+    """Write the results as JSON (everything) and CSV (one row per trial), atomically."""
+    for path, writer in ((json_path, _write_json), (csv_path, _write_csv)):
+        if path is None:
+            continue
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp")
+        with open(tmp, "w", newline="") as f:
+            writer(res, f)
+        os.replace(tmp, path)
+
+
+def _write_json(res, f):
+    json.dump(res, f, indent=1)
+
+
+def _write_csv(res, f):
+    rows = res["rows"]
+    w = csv.DictWriter(f, fieldnames=list(rows[0]))
+    w.writeheader()
+    w.writerows(rows)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        prog="python -m zipdpl evaluate", description=__doc__.split("\n")[0]
+    )
+    p.add_argument(
+        "--checkpoint", required=True, help="a checkpoint.pt from python -m zipdpl train"
+    )
+    p.add_argument("--trials", type=int, default=None, help="trials per bag state (default 30)")
+    p.add_argument("--seed", type=int, default=DEFAULT_SEED, help="seed of each state's 1st trial")
+    p.add_argument("--workers", type=int, default=1, help="parallel processes (e.g. the cores)")
+    p.add_argument("--states", default=",".join(BAG_STATES), help="e.g. i,iii (default all)")
+    p.add_argument("--max-ticks", type=int, default=None, help="cut trials short (tests)")
+    p.add_argument("--json", default=None, help="write the results here (JSON)")
+    p.add_argument("--csv", default=None, help="write one row per trial here (CSV)")
+    p.add_argument(
+        "--no-command-offset", action="store_true", help="send the raw predictions (policy.py)"
+    )
+    a = p.parse_args(argv)
+    trials = a.trials if a.trials is not None else zipdpl.pick(30, 2)
+    max_ticks = a.max_ticks if a.max_ticks is not None else zipdpl.pick(None, 20)
+    try:
+        res = evaluate(
+            a.checkpoint,
+            trials=trials,
+            seed=a.seed,
+            workers=a.workers,
+            states=a.states.split(","),
+            max_ticks=max_ticks,
+            command_offset=not a.no_command_offset,
+        )
+    except ValueError as e:
+        print(f"zipdpl evaluate: {e}", file=sys.stderr)
+        return 2
+    print(format_table(res))
+    print(f"\n{len(res['rows'])} trials in {res['wall_s']:.0f} s with {a.workers} worker(s)")
+    write_results(res, a.json, a.csv)
+    for path in (a.json, a.csv):
+        if path:
+            print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,108 @@
+"""Closed-loop control with a trained model: observation at t in, joint targets for t+1 out, 20 Hz.
+
+Paper, Sec. III: "When the robot executes a motion using the learned model, each data at the
+current time is input to the model, and the predicted joint angle data is input to the robot as
+commands." One tick of ``Policy.act``:
+
+1. scale the observation with the checkpoint's bounds (the training set's): image /255, tactility
+   and joints to [0, 1], clipped there (the robot may stray slightly beyond the demos);
+2. ``model.step`` with the LSTM state carried from the previous tick;
+3. decode the joints (SMT decode for models B, D, E; the model does it), scale back to rad / m;
+4. send them as the next joint targets.
+
+    from zipdpl.policy import Policy
+    policy = Policy.from_checkpoint("data/sample/checkpoints/D.pt")
+    obs, info = env.reset(seed=1000, options={"bag_state": "ii"})
+    policy.reset()
+    while True:
+        obs, reward, terminated, truncated, info = env.step(policy.act(obs))
+        if terminated or truncated: break
+    policy.history[-1]["points"]   # per tick: attention points, predicted points and image, ...
+
+One step of plumbing between the model and the robot (not in the paper): ``command_offset``, the
+training set's mean of action_t - joints_{t+1}, is added to each target. For the arm it is below
+1.2 mrad (stiff position servos). For the gripper it is -3.0 mm: the demos command it shut (0 mm)
+while its fingers stop on the 3 mm puller, so the measured opening the model predicts, sent as a
+target as is, would hold the puller with no force and drop it. The offset restores the demos'
+command. ``Policy(..., command_offset=False)`` turns it off for the experiment.
+
+Latency, observation in to action out: ``python -m zipdpl bench policy`` (target: <= 5 ms).
+"""
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from zipdpl.data import Bounds
+from zipdpl.model import DeepPredictiveModel
+from zipdpl.train import load_checkpoint, model_from_checkpoint
+
+
+class Policy:
+    """A trained ``DeepPredictiveModel`` as a 20 Hz controller: ``reset()``, then ``act(obs)``."""
+
+    def __init__(
+        self,
+        model: DeepPredictiveModel,
+        bounds: Bounds,
+        command_offset=None,
+        keep_history: bool = True,
+        name: str = "",
+    ):
+        self.model = model.eval().cpu()
+        self.bounds = bounds
+        off = torch.zeros(8) if command_offset is None else torch.as_tensor(command_offset)
+        self.command_offset = off.float().reshape(8)
+        self.keep_history = keep_history
+        self.name = name
+        self.reset()
+
+    @classmethod
+    def from_checkpoint(
+        cls, path, variant: str | None = None, command_offset: bool = True, **kwargs
+    ) -> "Policy":
+        """Load ``path`` safely (weights only); ``variant`` (e.g. "D"), if given, must match."""
+        ckpt = load_checkpoint(path)
+        if variant is not None and ckpt["variant"] != variant:
+            raise ValueError(f"{path}: checkpoint of variant {ckpt['variant']}, expected {variant}")
+        model, bounds = model_from_checkpoint(ckpt, path)
+        off = ckpt.get("command_offset") if command_offset else None
+        return cls(model, bounds, off, name=f"{ckpt['variant']} ({Path(path).name})", **kwargs)
+
+    def reset(self):
+        """Start a new trial: zero LSTM state, empty history."""
+        self.state = None
+        self.history: list[dict] = []
+
+    @torch.no_grad()
+    def act(self, obs: dict) -> np.ndarray:
+        """One control tick: the simulator's observation dict -> (8,) joint targets (rad, m)."""
+        for k in ("image", "joints") + (("tactile",) if self.model.cfg.use_tactile else ()):
+            if k not in obs:
+                raise ValueError(f"obs: missing {k!r}; expected the simulator's observation dict")
+        b = self.bounds
+        image = b.scale_image(obs["image"])[None]  # (1, 3, H, W)
+        joints = b.scale_joints(obs["joints"], clip=True)[None]  # (1, 8)
+        tactile = None
+        if self.model.cfg.use_tactile:
+            tactile = b.scale_tactile(obs["tactile"], clip=True)[None]  # (1, 6, 4, 4)
+        out = self.model.step(image, tactile, joints, self.state)
+        self.state = out.state
+        target = b.unscale_joints(out.joints[0]) + self.command_offset  # (8,) rad, m
+        action = target.numpy().astype(np.float32)
+        if self.keep_history:
+            self.history.append(
+                {
+                    "points": out.points[0].numpy().copy(),  # (K, 2) current, image units
+                    "predicted_points": out.predicted_points[0].numpy().copy(),  # (K, 2), t+1
+                    "predicted_image": (out.image[0].permute(1, 2, 0).numpy() * 255)
+                    .round()
+                    .astype(np.uint8),  # (H, W, 3), t+1
+                    "predicted_tactile": None
+                    if out.tactile is None
+                    else b.unscale_tactile(out.tactile[0]).numpy(),  # (2, 4, 4, 3) N, t+1
+                    "action": action.copy(),
+                }
+            )
+        return action

@@ -1,0 +1,542 @@
+"""Training on demonstrations: next-step prediction with the combined loss and annealed alpha.
+
+Paper, Sec. IV-C ("Training"): 36 taught sequences of 10 s at 20 Hz, scaled to [0, 1]; 10,000
+epochs; batch 18; Adam. Each sequence is fed to the model whole, and the predictions for t+1 are
+compared with the data at t+1 (``zipdpl.losses.combined_loss``: g = g_i + g_p + g_a + alpha g_f,
+alpha raised per epoch by ``AlphaSchedule``).
+
+    python -m zipdpl train --variant D --data data/demos --epochs 300 --seed 0 --out out/train/D
+    python -m zipdpl train ... --resume              # continue an interrupted run exactly
+    python -m zipdpl train ... --full                # the paper's 10,000 epochs (for a GPU)
+    python -m zipdpl train ... --set num_points=8    # any ModelConfig field
+
+The run folder holds ``checkpoint.pt`` (the latest; what ``--resume`` and the policy load),
+``log.jsonl`` (one line per epoch: every loss term, alpha, the validation terms) and ``loss.png``.
+
+From Python: ``train(TrainConfig(variant="D", data="data/demos", epochs=300, out="out/train/D"))``.
+The default of 300 epochs is chosen for this project's 2-core CPU (about 20 minutes for model D on
+the 36 demos; docs/results.md gives the measured time and what it reaches); ``--full`` sets the
+paper's 10,000 with the alpha ramp over the first 1,000.
+
+Plumbing worth knowing: every random draw (initial weights, batch order, input noise) comes from
+``seed``; checkpoints hold the random generators' states too, so a resumed run ends with the same
+weights, bit for bit, as one that never stopped (tests/test_train.py checks it). Checkpoints are
+plain tensors and Python values, loaded with ``torch.load(weights_only=True)``.
+"""
+
+import argparse
+import dataclasses
+import json
+import os
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+import zipdpl
+from zipdpl.data import Bounds, DemoDataset, add_noise, find_demos, split_demos
+from zipdpl.losses import AlphaSchedule, combined_loss
+from zipdpl.model import DeepPredictiveModel, ModelConfig, get_variant
+from zipdpl.perf import keep_freed_memory
+
+CHECKPOINT = "checkpoint.pt"
+LOG = "log.jsonl"
+PAPER_EPOCHS = 10_000
+DEFAULT_EPOCHS = 300
+
+
+@dataclass
+class TrainConfig:
+    """One training run. Defaults: the paper's setup, with epochs chosen for a 2-core CPU."""
+
+    variant: str = "D"
+    """Model of the paper's Evaluation, "A" .. "E" (``zipdpl.model.VARIANTS``)."""
+    overrides: dict = field(default_factory=dict)
+    """ModelConfig fields to change on top of the variant, e.g. ``{"num_points": 8}``."""
+    data: str = "data/demos"
+    """Folder of demo .npz files (``python -m zipdpl collect``)."""
+    out: str = "out/train/D"
+    """Run folder: checkpoint.pt, log.jsonl, loss.png."""
+    epochs: int = DEFAULT_EPOCHS
+    """Passes over the training set (the paper: 10,000; ``full=True``)."""
+    batch_size: int = 18
+    """Sequences per batch (the paper: 18)."""
+    lr: float = 1e-3
+    """Adam's learning rate (Adam's default, which the paper's setup uses)."""
+    betas: tuple = (0.9, 0.999)
+    """Adam's betas."""
+    seed: int = 0
+    """Seeds the weights, the batch order, the input noise and the validation split."""
+    val_demos: int = 3
+    """Demos held out for validation, one per bag state in turn (0: train on all)."""
+    image_noise: float = 0.02
+    """Std of Gaussian noise added to input images, in [0, 1] units (targets stay clean)."""
+    joints_noise: float = 0.05
+    """Std of Gaussian noise added to input joints, in [0, 1] units (the demos span 0.1..0.9)."""
+    alpha_start: float = 1e-4
+    """alpha at epoch 0 (the paper: 1e-4)."""
+    alpha_end: float = 0.1
+    """alpha from ``alpha_end_epoch`` on (the paper: 0.1)."""
+    alpha_end_epoch: int | None = None
+    """Epoch from which alpha = alpha_end; None: a tenth of the epochs (paper: 1000 of 10,000)."""
+    checkpoint_every: int = 10
+    """Write checkpoint.pt every this many epochs (and at the end)."""
+    val_every: int = 10
+    """Compute the validation loss every this many epochs."""
+    device: str = "auto"
+    """"auto" (CUDA when present, else CPU), "cpu" or "cuda"."""
+    threads: int | None = None
+    """CPU threads for torch (None: torch's default, all cores)."""
+
+    def model_config(self) -> ModelConfig:
+        return get_variant(self.variant, **self.overrides)
+
+    def schedule(self) -> AlphaSchedule:
+        end = self.alpha_end_epoch or max(1, self.epochs // 10)
+        return AlphaSchedule(self.alpha_start, self.alpha_end, end)
+
+
+class TrainingDiverged(RuntimeError):
+    """A loss term became NaN or inf; the last good checkpoint is kept."""
+
+
+# ---- checkpoints (plumbing) --------------------------------------------------------------------
+
+
+def config_to_dict(cfg: ModelConfig) -> dict:
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(cfg).items()}
+
+
+def config_from_dict(d: dict) -> ModelConfig:
+    names = {f.name for f in dataclasses.fields(ModelConfig)}
+    unknown = set(d) - names
+    if unknown:
+        raise ValueError(f"checkpoint: unknown model config fields {sorted(unknown)}")
+    return ModelConfig(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()})
+
+
+def save_checkpoint(path, payload: dict) -> Path:
+    """Write ``payload`` with torch.save to a temporary file, then rename: never half-written."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        torch.save(payload, tmp)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+REQUIRED_KEYS = ("format", "version", "variant", "config", "model", "bounds", "epoch")
+
+
+def load_checkpoint(path, map_location="cpu") -> dict:
+    """Read a checkpoint safely (``weights_only=True``: no code runs) and check its contents."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such checkpoint file")
+    try:
+        ckpt = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as e:  # corrupted, truncated, foreign, or containing arbitrary objects
+        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise ValueError(
+            f"{path}: not a readable zipdpl checkpoint (corrupted, truncated or foreign): {msg}"
+        ) from None
+    if not isinstance(ckpt, dict) or ckpt.get("format") != "zipdpl-checkpoint":
+        raise ValueError(f"{path}: not a zipdpl checkpoint (no 'format': 'zipdpl-checkpoint')")
+    missing = [k for k in REQUIRED_KEYS if k not in ckpt]
+    if missing:
+        raise ValueError(f"{path}: checkpoint lacks {missing}")
+    return ckpt
+
+
+def model_from_checkpoint(ckpt: dict, path="checkpoint") -> tuple[DeepPredictiveModel, Bounds]:
+    """The model (in eval mode, on CPU) and the data bounds stored in a loaded checkpoint."""
+    cfg = config_from_dict(ckpt["config"])
+    model = DeepPredictiveModel(cfg)
+    try:
+        model.load_state_dict(ckpt["model"])
+    except RuntimeError as e:
+        raise ValueError(
+            f"{path}: weights do not fit the stored config of variant {ckpt['variant']}: "
+            f"{str(e).splitlines()[0]} ..."
+        ) from None
+    return model.eval(), Bounds.from_dict(ckpt["bounds"])
+
+
+# ---- the training loop -------------------------------------------------------------------------
+
+
+def pick_device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name not in ("cpu", "cuda"):
+        raise ValueError(f"device: expected 'auto', 'cpu' or 'cuda', got {name!r}")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ValueError("device: 'cuda' asked for, but torch sees no CUDA device")
+    return torch.device(name)
+
+
+def _check_config(tc: TrainConfig):
+    for name in ("epochs", "batch_size", "checkpoint_every", "val_every"):
+        v = getattr(tc, name)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise ValueError(f"{name}: expected an integer >= 1, got {v!r}")
+    for name in ("image_noise", "joints_noise"):
+        v = getattr(tc, name)
+        if not (isinstance(v, int | float) and 0 <= v < 1):
+            raise ValueError(f"{name}: expected a number in [0, 1), got {v!r}")
+    if not (isinstance(tc.lr, int | float) and 0 < tc.lr < 1):
+        raise ValueError(f"lr: expected a number in (0, 1), got {tc.lr!r}")
+
+
+def _terms(lt) -> dict:
+    """The loss terms as floats (None terms left out)."""
+    return lt.as_dict()
+
+
+def train(tc: TrainConfig, resume: bool = False, progress_bar: bool = True, on_epoch=None):
+    """Train a model on the demos in ``tc.data``; returns (model, path of the final checkpoint).
+
+    ``resume``: continue from ``tc.out``/checkpoint.pt (same settings required). ``on_epoch``:
+    optional ``f(epoch, model, row)`` called after each epoch with the log row (e.g. to record
+    attention points for a plot). Raises ``TrainingDiverged`` if a loss term turns NaN or inf.
+    """
+    _check_config(tc)
+    cfg = tc.model_config()
+    schedule = tc.schedule()
+    out = Path(tc.out)
+    ckpt_path, log_path = out / CHECKPOINT, out / LOG
+    device = pick_device(tc.device)
+    if tc.threads is not None:
+        torch.set_num_threads(tc.threads)
+    keep_freed_memory()  # plumbing: reuse freed activations (zipdpl/perf.py)
+
+    files = find_demos(tc.data)
+    train_files, val_files = split_demos(files, tc.val_demos, tc.seed)
+    train_set = DemoDataset(train_files)
+    val_set = DemoDataset(val_files, bounds=train_set.bounds) if val_files else None
+
+    torch.manual_seed(tc.seed)  # the initial weights
+    model = DeepPredictiveModel(cfg).to(device)
+    opt = torch.optim.Adam(model.parameters(), lr=tc.lr, betas=tuple(tc.betas))
+    gen = torch.Generator().manual_seed(tc.seed + 1)  # batch order and input noise
+    start = 0
+    if resume and ckpt_path.exists():
+        ckpt = load_checkpoint(ckpt_path)
+        if ckpt["config"] != config_to_dict(cfg) or ckpt["variant"] != tc.variant:
+            raise ValueError(
+                f"{ckpt_path}: the run there is variant {ckpt['variant']} with "
+                f"{config_from_dict(ckpt['config']).differences()}; you asked for variant "
+                f"{tc.variant} with {cfg.differences()}: use another --out or the same settings"
+            )
+        saved = ckpt.get("train_config", {})
+        now = _jsonable(dataclasses.asdict(tc))
+        changed = {
+            k: (saved.get(k), now[k])
+            for k in now
+            if k not in ("epochs", "device", "threads", "out") and saved.get(k) != now[k]
+        }
+        if changed:
+            raise ValueError(
+                f"{ckpt_path}: cannot resume with changed settings {changed} (saved, asked)"
+            )
+        model.load_state_dict(ckpt["model"])
+        opt.load_state_dict(ckpt["optimizer"])
+        gen.set_state(ckpt["rng"])
+        torch.set_rng_state(ckpt["torch_rng"])
+        start = ckpt["epoch"]
+        _truncate_log(log_path, start)
+    elif not resume:
+        log_path.unlink(missing_ok=True)
+    if start >= tc.epochs:
+        return model.eval(), ckpt_path
+
+    payload_static = {
+        "format": "zipdpl-checkpoint",
+        "version": zipdpl.__version__,
+        "variant": tc.variant,
+        "config": config_to_dict(cfg),
+        "bounds": train_set.bounds.to_dict(),
+        "command_offset": train_set.command_offset.clone(),
+        "train_config": _jsonable(dataclasses.asdict(tc)),
+        "train_files": [f.name for f in train_files],
+        "val_files": [f.name for f in val_files],
+        "demo_seeds": list(train_set.seeds) + (list(val_set.seeds) if val_set else []),
+        "scene_version": train_set.scene_version,
+    }
+
+    def checkpoint(epoch, alpha):
+        save_checkpoint(
+            ckpt_path,
+            {
+                **payload_static,
+                "model": {k: v.detach().cpu() for k, v in model.state_dict().items()},
+                "optimizer": opt.state_dict(),
+                "epoch": epoch,
+                "alpha": alpha,
+                "rng": gen.get_state(),
+                "torch_rng": torch.get_rng_state(),
+            },
+        )
+
+    n = len(train_set)
+    bar = tqdm(
+        range(start, tc.epochs),
+        initial=start,
+        total=tc.epochs,
+        desc=f"train {tc.variant}",
+        disable=not progress_bar,
+    )
+    t0 = time.time()
+    for epoch in bar:
+        alpha = schedule(epoch)
+        model.train()
+        sums: dict[str, float] = {}
+        perm = torch.randperm(n, generator=gen)
+        batches = [perm[i : i + tc.batch_size] for i in range(0, n, tc.batch_size)]
+        for idx in batches:
+            clean = train_set.batch(idx)
+            noisy = add_noise(clean, tc.image_noise, tc.joints_noise, generator=gen)
+            clean = {k: v.to(device) for k, v in clean.items()}
+            noisy = {k: v.to(device) for k, v in noisy.items()}
+            tac_in = noisy["tactile"] if cfg.use_tactile else None
+            o = model(noisy["image"], tac_in, noisy["joints"])
+            lt = combined_loss(
+                o,
+                clean["image"],
+                clean["tactile"],
+                clean["joints"],
+                alpha,
+                smt=getattr(model, "smt", None),
+            )
+            terms = _terms(lt)
+            bad = [k for k, v in terms.items() if not np.isfinite(v)]
+            if bad:
+                bar.close()
+                good = load_checkpoint(ckpt_path)["epoch"] if ckpt_path.exists() else None
+                raise TrainingDiverged(
+                    f"loss term {bad[0]!r} became {terms[bad[0]]} at epoch {epoch}; "
+                    + (
+                        f"the last good checkpoint {ckpt_path} (epoch {good}) is kept"
+                        if good is not None
+                        else "no checkpoint had been written yet"
+                    )
+                    + ". Try a smaller --lr."
+                )
+            opt.zero_grad(set_to_none=True)
+            lt.total.backward()
+            opt.step()
+            for k, v in terms.items():
+                sums[k] = sums.get(k, 0.0) + v * len(idx)
+        row = {"epoch": epoch, "alpha": alpha, **{k: v / n for k, v in sums.items()}}
+        if val_set is not None and ((epoch + 1) % tc.val_every == 0 or epoch + 1 == tc.epochs):
+            row.update({f"val_{k}": v for k, v in evaluate_loss(model, val_set, alpha).items()})
+        row["time"] = round(time.time() - t0, 2)
+        _append_log(log_path, row)
+        bar.set_postfix({k: f"{row[k]:.4g}" for k in ("total", "image", "joints") if k in row})
+        if on_epoch is not None:
+            on_epoch(epoch, model, row)
+        if (epoch + 1) % tc.checkpoint_every == 0 or epoch + 1 == tc.epochs:
+            checkpoint(epoch + 1, alpha)
+    bar.close()
+    try:
+        plot_log(log_path, out / "loss.png")
+    except Exception as e:  # a plot must never lose a finished run
+        print(f"could not plot the loss log: {e}", file=sys.stderr)
+    return model.eval(), ckpt_path
+
+
+@torch.no_grad()
+def evaluate_loss(model, dataset: DemoDataset, alpha: float, batch_size: int = 18) -> dict:
+    """Mean loss terms over ``dataset`` without noise (validation)."""
+    model.eval()
+    device = next(model.parameters()).device
+    sums: dict[str, float] = {}
+    for i in range(0, len(dataset), batch_size):
+        idx = list(range(i, min(i + batch_size, len(dataset))))
+        b = {k: v.to(device) for k, v in dataset.batch(idx).items()}
+        o = model(b["image"], b["tactile"] if model.cfg.use_tactile else None, b["joints"])
+        lt = combined_loss(
+            o, b["image"], b["tactile"], b["joints"], alpha, smt=getattr(model, "smt", None)
+        )
+        for k, v in _terms(lt).items():
+            sums[k] = sums.get(k, 0.0) + v * len(idx)
+    model.train()
+    return {k: v / len(dataset) for k, v in sums.items()}
+
+
+# ---- the loss log and its plot (plumbing) ------------------------------------------------------
+
+
+def _jsonable(d: dict) -> dict:
+    return json.loads(json.dumps(d, default=list))
+
+
+def _append_log(path: Path, row: dict):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a") as f:
+        f.write(json.dumps(row) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def read_log(path) -> list[dict]:
+    """The rows of a log.jsonl (a torn last line from a killed run is skipped)."""
+    rows = []
+    for line in Path(path).read_text().splitlines():
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue
+    return rows
+
+
+def _truncate_log(path: Path, epoch: int):
+    """Keep the log rows of epochs before ``epoch`` (those the checkpoint covers)."""
+    if not path.exists():
+        return
+    rows = [r for r in read_log(path) if r["epoch"] < epoch]
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    os.replace(tmp, path)
+
+
+TERM_LABELS = {
+    "total": "g (total)",
+    "image": "g_i image",
+    "tactile": "g_p tactility",
+    "joints": "g_a joints",
+    "points": "g_f attention points",
+}
+
+
+def plot_log(log_path, png_path=None, ax=None):
+    """Plot every loss term (train solid, validation dashed) and alpha over epochs."""
+    import matplotlib
+
+    if ax is None and png_path is not None:
+        matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    rows = read_log(log_path)
+    if not rows:
+        raise ValueError(f"{log_path}: empty loss log")
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(7, 4))
+    else:
+        fig = ax.figure
+    ep = np.array([r["epoch"] for r in rows])
+    for i, (k, label) in enumerate(TERM_LABELS.items()):
+        if k not in rows[0]:
+            continue
+        ax.semilogy(ep, [r[k] for r in rows], color=f"C{i}", label=label)
+        val = [(r["epoch"], r[f"val_{k}"]) for r in rows if f"val_{k}" in r]
+        if val:
+            ax.semilogy(*zip(*val, strict=True), "--", color=f"C{i}", alpha=0.7)
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("loss (dashed: validation)")
+    ax2 = ax.twinx()
+    ax2.semilogy(ep, [r["alpha"] for r in rows], ":", color="k", label="alpha")
+    ax2.set_ylabel("alpha (dotted)")
+    ax.legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
+    if png_path is not None:
+        fig.savefig(png_path, dpi=110)
+        plt.close(fig)
+    return ax
+
+
+# ---- the command line --------------------------------------------------------------------------
+
+
+def _parse_value(s: str):
+    for conv in (int, float):
+        try:
+            return conv(s)
+        except ValueError:
+            pass
+    if s.lower() in ("true", "false"):
+        return s.lower() == "true"
+    if "," in s:
+        return tuple(_parse_value(x) for x in s.split(","))
+    return s
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m zipdpl train", description=__doc__.split("\n")[0])
+    p.add_argument("--variant", default="D", help="A, B, C, D or E (default D)")
+    p.add_argument("--data", default="data/demos", help="folder of demo .npz files")
+    p.add_argument("--epochs", type=int, default=None, help=f"default {DEFAULT_EPOCHS}")
+    p.add_argument("--full", action="store_true", help=f"the paper's {PAPER_EPOCHS} epochs")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default=None, help="run folder (default out/train/VARIANT)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument("--batch-size", type=int, default=18)
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--val", type=int, default=3, help="demos held out (one per state in turn)")
+    p.add_argument("--image-noise", type=float, default=0.02)
+    p.add_argument("--joints-noise", type=float, default=0.05)
+    p.add_argument("--device", default="auto", help="auto, cpu or cuda")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="override a ModelConfig field, e.g. --set num_points=8 (repeatable)",
+    )
+    a = p.parse_args(argv)
+    if a.full and a.epochs is not None:
+        p.error("give either --epochs or --full")
+    epochs = PAPER_EPOCHS if a.full else (a.epochs if a.epochs is not None else DEFAULT_EPOCHS)
+    epochs = zipdpl.pick(epochs, min(epochs, 2))
+    overrides = {}
+    for item in a.set:
+        if "=" not in item:
+            p.error(f"--set expects FIELD=VALUE, got {item!r}")
+        k, v = item.split("=", 1)
+        overrides[k] = _parse_value(v)
+    tc = TrainConfig(
+        variant=a.variant,
+        overrides=overrides,
+        data=a.data,
+        out=a.out or f"out/train/{a.variant}",
+        epochs=epochs,
+        batch_size=a.batch_size,
+        lr=a.lr,
+        seed=a.seed,
+        val_demos=a.val,
+        image_noise=a.image_noise,
+        joints_noise=a.joints_noise,
+        alpha_end_epoch=1000 if a.full else None,
+        device=a.device,
+    )
+    try:
+        tc.model_config()
+    except (TypeError, ValueError) as e:
+        p.error(str(e))
+    t = time.time()
+    try:
+        _, path = train(tc, resume=a.resume)
+    except TrainingDiverged as e:
+        print(f"training stopped: {e}", file=sys.stderr)
+        return 1
+    except ValueError as e:
+        print(f"zipdpl train: {e}", file=sys.stderr)
+        return 2
+    print(f"trained {tc.variant} for {epochs} epochs in {time.time() - t:.0f} s; wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
