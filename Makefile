@@ -37,6 +37,11 @@ lab: $(STAMP)
 bench: $(STAMP)
 	$(PY) -m zipdpl bench model
 	MUJOCO_GL=egl $(PY) -m zipdpl bench sim
+	MUJOCO_GL=egl $(PY) -m zipdpl bench policy
+
+# The main job: the shipped model D unzips the bag in each bag state; files in out/demo/.
+demo: $(STAMP)
+	MUJOCO_GL=egl $(PY) -m zipdpl demo
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache out

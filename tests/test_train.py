@@ -144,3 +144,56 @@ def test_safe_loading_and_clear_errors(demos, tmp_path, capsys):
         Policy.from_checkpoint(tmp_path / "shape.pt")
     with pytest.raises(ValueError, match="no such checkpoint"):
         load_checkpoint(tmp_path / "missing.pt")
+
+
+def test_joint_loss_weight(demos, tmp_path):
+    assert tiny_config(demos, tmp_path).joints_weight() == 50.0  # J of the tiny model
+    assert tiny_config(demos, tmp_path, joint_loss="paper").joints_weight() == 1.0
+    assert tiny_config(demos, tmp_path, variant="C").joints_weight() == 1.0  # MSE, no SMT
+    with pytest.raises(ValueError, match="joint_loss: expected 'per_joint' or 'paper'"):
+        train(tiny_config(demos, tmp_path, joint_loss="sum"), progress_bar=False)
+
+
+def test_combined_loss_weights_g_a_only():
+    from zipdpl.losses import combined_loss
+    from zipdpl.model import DeepPredictiveModel, get_variant
+
+    torch.manual_seed(0)
+    model = DeepPredictiveModel(get_variant("D", bins=20, hidden=8))
+    img, tac, j = torch.rand(2, 3, 3, 64, 64), torch.rand(2, 3, 6, 4, 4), torch.rand(2, 3, 8)
+    out = model(img, tac, j)
+    one = combined_loss(out, img, tac, j, 0.1, smt=model.smt)
+    many = combined_loss(out, img, tac, j, 0.1, smt=model.smt, joints_weight=20.0)
+    assert many.joints.item() == pytest.approx(one.joints.item())
+    by_hand = one.image + one.tactile + 20.0 * one.joints + 0.1 * one.points
+    assert many.total.item() == pytest.approx(by_hand.item(), rel=1e-6)
+
+
+def test_release_is_smaller_loads_and_cannot_resume(demos, tmp_path):
+    from zipdpl.train import release_checkpoint
+
+    full = tiny_checkpoint(demos, tmp_path / "run", epochs=1)
+    rel = release_checkpoint(full, tmp_path / "D.pt")
+    assert rel.stat().st_size < 0.6 * full.stat().st_size
+    assert "optimizer" not in load_checkpoint(rel)
+    Policy.from_checkpoint(rel)
+    (tmp_path / "run2").mkdir()
+    (tmp_path / "run2" / "checkpoint.pt").write_bytes(rel.read_bytes())
+    with pytest.raises(ValueError, match="released checkpoint .* cannot resume"):
+        train(tiny_config(demos, tmp_path / "run2", epochs=2), resume=True, progress_bar=False)
+
+
+def test_next_step_joint_error_against_numpy(demos, tmp_path):
+    import numpy as np
+
+    from zipdpl.data import DemoDataset, find_demos, load_demo
+    from zipdpl.train import next_step_joint_error
+
+    ck = load_checkpoint(tiny_checkpoint(demos, tmp_path, epochs=1))
+    model, bounds = model_from_checkpoint(ck)
+    files = find_demos(demos)
+    err = next_step_joint_error(model, DemoDataset(files, bounds=bounds))
+    raw = np.stack([load_demo(f)["joints"] for f in files]).astype(np.float64)  # (N, T, 8)
+    copy = np.abs(np.diff(raw, axis=1)).mean(axis=(0, 1))  # predicting no motion, by hand
+    np.testing.assert_allclose(err["copy"], copy, rtol=1e-3, atol=1e-7)
+    assert len(err["model"]) == 8 and all(e > 0 for e in err["model"])

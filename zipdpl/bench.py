@@ -1,4 +1,9 @@
-"""Benchmarks: ``python -m zipdpl bench model`` (and, once the simulator exists, ``bench sim``).
+"""Benchmarks: ``python -m zipdpl bench model``, ``bench sim`` and ``bench policy``.
+
+``bench policy`` times one closed-loop tick of ``Policy.act`` (observation in, joint targets out:
+scaling, ``model.step``, SMT decode, scaling back) on real observations from the simulator, with
+the shipped checkpoint (or ``--checkpoint``); median and 95th percentile over 200 ticks, with
+torch's default threads and with one thread (as evaluation workers run).
 
 ``bench model`` measures, on the machine it runs on, with random inputs at the paper's sizes:
 - one training epoch of a variant (default D): 36 sequences x 200 steps in batches of 18,
@@ -114,6 +119,62 @@ def bench_model(variant="D", repeats=3, sequences=36, steps=200, batch=18) -> di
     }
 
 
+def bench_policy(checkpoint=None, ticks: int = 200) -> dict:
+    """Latency of ``Policy.act`` on simulator observations (see the module docstring)."""
+    import numpy as np
+
+    from zipdpl.demo import CHECKPOINT
+    from zipdpl.policy import Policy
+    from zipdpl.sim import UnzipEnv
+    from zipdpl.sim.expert import ScriptedExpert
+
+    checkpoint = checkpoint or CHECKPOINT
+    env = UnzipEnv()
+    obs, _ = env.reset(seed=1000, options={"bag_state": "i"})
+    frames = [obs]
+    expert = ScriptedExpert(env)
+    for _ in range(ticks - 1):  # observations of a real trial (the expert's, so that it moves)
+        obs, _, term, trunc, _ = env.step(expert.act())
+        frames.append(obs)
+        if term or trunc:
+            break
+    env.close()
+    policy = Policy.from_checkpoint(checkpoint, keep_history=False)
+    out = {"checkpoint": str(checkpoint), "ticks": len(frames)}
+    threads = torch.get_num_threads()
+    for label, n in (("default", threads), ("1 thread", 1)):
+        torch.set_num_threads(n)
+        policy.reset()
+        for o in frames[:10]:
+            policy.act(o)  # warm-up
+        policy.reset()
+        times = []
+        for o in frames:
+            t0 = time.perf_counter()
+            policy.act(o)
+            times.append(time.perf_counter() - t0)
+        out[label] = {
+            "threads": n,
+            "median_ms": 1e3 * float(np.median(times)),
+            "p95_ms": 1e3 * float(np.percentile(times, 95)),
+        }
+    torch.set_num_threads(threads)
+    return out
+
+
+def print_policy_report(r: dict) -> None:
+    print(f"zipdpl bench policy  ({platform.machine()}, torch {torch.__version__})")
+    print(
+        f"  Policy.act, observation in -> joint targets out, {r['ticks']} ticks, {r['checkpoint']}"
+    )
+    for label in ("default", "1 thread"):
+        x = r[label]
+        print(
+            f"  {label:>8} ({x['threads']} threads): median {x['median_ms']:.2f} ms, "
+            f"95th percentile {x['p95_ms']:.2f} ms  (target <= 5 ms)"
+        )
+
+
 def print_model_report(r: dict) -> None:
     print(f"zipdpl bench model  ({r['machine']}, torch {r['torch']})")
     print(f"  variant {r['variant']}, {r['sizes']}, forward + backward + Adam")
@@ -130,7 +191,8 @@ def main(argv=None) -> int:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("what", choices=["model", "sim"], help="what to benchmark")
+    parser.add_argument("what", choices=["model", "sim", "policy"], help="what to benchmark")
+    parser.add_argument("--checkpoint", default=None, help="bench policy: the checkpoint")
     parser.add_argument("--variant", default="D", choices=sorted(VARIANTS))
     parser.add_argument("--repeats", type=int, default=3, help="timed runs (the median is shown)")
     parser.add_argument("--sequences", type=int, default=36, help="sequences per epoch")
@@ -146,6 +208,13 @@ def main(argv=None) -> int:
         return sim_bench.main(rest)
     if rest:
         parser.error(f"unrecognized arguments: {' '.join(rest)}")
+    if args.what == "policy":
+        r = bench_policy(args.checkpoint)
+        print_policy_report(r)
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(r, f, indent=2)
+        return 0
     r = bench_model(
         args.variant,
         repeats=args.repeats,

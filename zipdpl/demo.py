@@ -32,8 +32,11 @@ CHECKPOINT = Path(__file__).resolve().parents[1] / "data" / "sample" / "checkpoi
 OUTSIDE_EVERY = 5  # ticks between renders of the outside view (0.25 s)
 
 
-def run_trial(env, policy, seed: int, bag_state: str, recorder=None, max_ticks=None) -> dict:
-    """One closed-loop trial that keeps what the snapshot figure needs, tick by tick."""
+def run_trial(
+    env, policy, seed: int, bag_state: str, recorder=None, max_ticks=None, record_every: int = 2
+) -> dict:
+    """One closed-loop trial that keeps what the snapshot figure needs, tick by tick;
+    ``recorder`` (an ``HtmlRecorder``) gets a snapshot every ``record_every`` ticks."""
     obs, info = env.reset(seed=seed, options={"bag_state": bag_state})
     policy.reset()
     rec = {"image": [], "tactile": [], "outside": {}, "load": [], "progress": []}
@@ -49,7 +52,7 @@ def run_trial(env, policy, seed: int, bag_state: str, recorder=None, max_ticks=N
         tick += 1
         rec["load"].append(info["load"])
         rec["progress"].append(info["progress"])
-        if recorder is not None and (tick % 2 == 0 or term or trunc):
+        if recorder is not None and (tick % record_every == 0 or term or trunc):
             recorder.snapshot()
         if term or trunc or (max_ticks is not None and tick >= max_ticks):
             break
@@ -67,18 +70,22 @@ def run_trial(env, policy, seed: int, bag_state: str, recorder=None, max_ticks=N
     return rec
 
 
-def snapshot_figure(rec: dict, path=None, columns: int = 5):
-    """The paper-style snapshot figure of one trial (see the module docstring); returns the fig."""
-    import matplotlib
-
-    if path is not None:
-        matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
+def snapshot_figure(rec: dict, path=None, columns: int = 5, width: float = 2.1, dpi: int = 100):
+    """The paper-style snapshot figure of one trial (see the module docstring); returns the fig.
+    ``width``: inches per column; ``dpi``: of the saved file."""
     n = len(rec["image"])
     ticks = sorted({int(round(x)) for x in np.linspace(0, n - 1, columns)})
     outside_ticks = np.array(sorted(rec["outside"]))
-    fig, axes = plt.subplots(4, len(ticks), figsize=(2.1 * len(ticks), 8.6), squeeze=False)
+    size = (width * len(ticks), width * 4.1)
+    if path is not None:  # a file: no pyplot, so a notebook's backend stays as it is
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=size)
+    else:
+        import matplotlib.pyplot as plt
+
+        fig = plt.figure(figsize=size)
+    axes = fig.subplots(4, len(ticks), squeeze=False)
     s = rec["image"][0].shape[0]
     for c, t in enumerate(ticks):
         h = rec["history"][t]
@@ -116,8 +123,7 @@ def snapshot_figure(rec: dict, path=None, columns: int = 5):
     )
     fig.tight_layout()
     if path is not None:
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
+        fig.savefig(path, dpi=dpi)
     return fig
 
 

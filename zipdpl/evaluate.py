@@ -96,12 +96,18 @@ def evaluate(
     bar = tqdm(total=len(jobs), desc=f"evaluate {ckpt['variant']}", disable=not progress_bar)
     rows = []
     if workers == 1:
-        _init_worker(checkpoint, command_offset, max_ticks)
-        for job in jobs:
-            rows.append(_run_job(job))
-            bar.update(1)
-        _worker["env"].close()
-        _worker.clear()
+        import torch
+
+        threads = torch.get_num_threads()
+        _init_worker(checkpoint, command_offset, max_ticks)  # one thread, as the workers run
+        try:
+            for job in jobs:
+                rows.append(_run_job(job))
+                bar.update(1)
+        finally:
+            _worker["env"].close()
+            _worker.clear()
+            torch.set_num_threads(threads)  # leave the caller's setting as it was
     else:
         ctx = mp.get_context("spawn")  # a fresh interpreter per worker: no forked torch threads
         with ctx.Pool(

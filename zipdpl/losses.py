@@ -88,12 +88,17 @@ def point_loss(predicted_points: torch.Tensor, next_points: torch.Tensor) -> tor
     return F.mse_loss(predicted_points, next_points)
 
 
-def combined_loss(out, image, tactile, joints, alpha: float, smt=None) -> LossTerms:
+def combined_loss(
+    out, image, tactile, joints, alpha: float, smt=None, joints_weight: float = 1.0
+) -> LossTerms:
     """Eq. (TotalLoss) for one batch of sequences under next-step prediction.
 
     ``out`` is ``DeepPredictiveModel.forward(image, tactile, joints)`` over the whole sequence
     (B, T, ...): its predictions at t = 0 .. T-2 are compared with the inputs at t+1 = 1 .. T-1.
     ``smt`` is the model's ``SoftmaxTransform`` (``model.smt``) for the SMT variants.
+    ``joints_weight`` multiplies g_a in the total (the paper: 1). The trainer's default for SMT
+    variants is J, which makes g_a the usual cross-entropy averaged over joints only
+    (zipdpl/train.py says why); ``LossTerms.joints`` is always the unweighted g_a.
     """
     if image.shape[1] < 2:
         raise ValueError(
@@ -121,7 +126,7 @@ def combined_loss(out, image, tactile, joints, alpha: float, smt=None) -> LossTe
         g_a = joint_mse_loss(out.joints[:, :-1], joints[:, 1:])
     g_f = point_loss(out.predicted_points[:, :-1], out.points[:, 1:])
 
-    total = g_i + g_a + alpha * g_f
+    total = g_i + float(joints_weight) * g_a + alpha * g_f
     if g_p is not None:
         total = total + g_p
     return LossTerms(image=g_i, tactile=g_p, joints=g_a, points=g_f, total=total)

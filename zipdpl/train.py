@@ -76,8 +76,17 @@ class TrainConfig:
     """Demos held out for validation, one per bag state in turn (0: train on all)."""
     image_noise: float = 0.02
     """Std of Gaussian noise added to input images, in [0, 1] units (targets stay clean)."""
-    joints_noise: float = 0.05
-    """Std of Gaussian noise added to input joints, in [0, 1] units (the demos span 0.1..0.9)."""
+    joints_noise: float = 0.005
+    """Std of Gaussian noise added to input joints, in [0, 1] units (the demos span 0.1..0.9):
+    about one tick's motion. 0.05 kept model D 10-20 times less precise than copying the joints
+    (docs/training.md)."""
+    joint_loss: str = "per_joint"
+    """How g_a (SMT variants) is averaged: "per_joint", over the M joints (the usual cross-entropy,
+    J = 1000 times Eq. AngleLoss), or "paper", over M x J as Eq. AngleLoss prints it. With "paper",
+    g_a is so small beside g_i that the LSTM learns the joints only once the image loss has
+    settled: after 12 epochs (24 updates) model D still predicts every joint's mean, 0.1-0.35 rad
+    off, where "per_joint" has started to follow them (docs/results.md). The paper's 10,000 epochs
+    leave time for that; a CPU run of a few hundred does not. ``--full`` uses "paper"."""
     alpha_start: float = 1e-4
     """alpha at epoch 0 (the paper: 1e-4)."""
     alpha_end: float = 0.1
@@ -95,6 +104,11 @@ class TrainConfig:
 
     def model_config(self) -> ModelConfig:
         return get_variant(self.variant, **self.overrides)
+
+    def joints_weight(self) -> float:
+        """The weight of g_a in g (see ``joint_loss``); 1 without SMT (MSE of the joints)."""
+        cfg = self.model_config()
+        return float(cfg.bins) if (self.joint_loss == "per_joint" and cfg.use_smt) else 1.0
 
     def schedule(self) -> AlphaSchedule:
         end = self.alpha_end_epoch or max(1, self.epochs // 10)
@@ -160,6 +174,17 @@ def load_checkpoint(path, map_location="cpu") -> dict:
     return ckpt
 
 
+def release_checkpoint(src, dst) -> Path:
+    """Copy a checkpoint without its optimizer and random-generator states: a third of the size,
+    for committing and for the policy (``python -m zipdpl train ... --release DST``); a released
+    checkpoint cannot be resumed."""
+    ckpt = load_checkpoint(src)
+    for k in ("optimizer", "rng", "torch_rng"):
+        ckpt.pop(k, None)
+    ckpt["released_from"] = str(src)
+    return save_checkpoint(dst, ckpt)
+
+
 def model_from_checkpoint(ckpt: dict, path="checkpoint") -> tuple[DeepPredictiveModel, Bounds]:
     """The model (in eval mode, on CPU) and the data bounds stored in a loaded checkpoint."""
     cfg = config_from_dict(ckpt["config"])
@@ -196,6 +221,8 @@ def _check_config(tc: TrainConfig):
         v = getattr(tc, name)
         if not (isinstance(v, int | float) and 0 <= v < 1):
             raise ValueError(f"{name}: expected a number in [0, 1), got {v!r}")
+    if tc.joint_loss not in ("per_joint", "paper"):
+        raise ValueError(f"joint_loss: expected 'per_joint' or 'paper', got {tc.joint_loss!r}")
     if not (isinstance(tc.lr, int | float) and 0 < tc.lr < 1):
         raise ValueError(f"lr: expected a number in (0, 1), got {tc.lr!r}")
 
@@ -234,6 +261,10 @@ def train(tc: TrainConfig, resume: bool = False, progress_bar: bool = True, on_e
     start = 0
     if resume and ckpt_path.exists():
         ckpt = load_checkpoint(ckpt_path)
+        if "optimizer" not in ckpt:
+            raise ValueError(
+                f"{ckpt_path}: a released checkpoint (no optimizer state) cannot resume"
+            )
         if ckpt["config"] != config_to_dict(cfg) or ckpt["variant"] != tc.variant:
             raise ValueError(
                 f"{ckpt_path}: the run there is variant {ckpt['variant']} with "
@@ -291,6 +322,7 @@ def train(tc: TrainConfig, resume: bool = False, progress_bar: bool = True, on_e
         )
 
     n = len(train_set)
+    joints_weight = tc.joints_weight()
     bar = tqdm(
         range(start, tc.epochs),
         initial=start,
@@ -319,6 +351,7 @@ def train(tc: TrainConfig, resume: bool = False, progress_bar: bool = True, on_e
                 clean["joints"],
                 alpha,
                 smt=getattr(model, "smt", None),
+                joints_weight=joints_weight,
             )
             terms = _terms(lt)
             bad = [k for k, v in terms.items() if not np.isfinite(v)]
@@ -341,7 +374,14 @@ def train(tc: TrainConfig, resume: bool = False, progress_bar: bool = True, on_e
                 sums[k] = sums.get(k, 0.0) + v * len(idx)
         row = {"epoch": epoch, "alpha": alpha, **{k: v / n for k, v in sums.items()}}
         if val_set is not None and ((epoch + 1) % tc.val_every == 0 or epoch + 1 == tc.epochs):
-            row.update({f"val_{k}": v for k, v in evaluate_loss(model, val_set, alpha).items()})
+            row.update(
+                {
+                    f"val_{k}": v
+                    for k, v in evaluate_loss(
+                        model, val_set, alpha, joints_weight=joints_weight
+                    ).items()
+                }
+            )
         row["time"] = round(time.time() - t0, 2)
         _append_log(log_path, row)
         bar.set_postfix({k: f"{row[k]:.4g}" for k in ("total", "image", "joints") if k in row})
@@ -358,7 +398,9 @@ def train(tc: TrainConfig, resume: bool = False, progress_bar: bool = True, on_e
 
 
 @torch.no_grad()
-def evaluate_loss(model, dataset: DemoDataset, alpha: float, batch_size: int = 18) -> dict:
+def evaluate_loss(
+    model, dataset: DemoDataset, alpha: float, batch_size: int = 18, joints_weight: float = 1.0
+) -> dict:
     """Mean loss terms over ``dataset`` without noise (validation)."""
     model.eval()
     device = next(model.parameters()).device
@@ -368,12 +410,34 @@ def evaluate_loss(model, dataset: DemoDataset, alpha: float, batch_size: int = 1
         b = {k: v.to(device) for k, v in dataset.batch(idx).items()}
         o = model(b["image"], b["tactile"] if model.cfg.use_tactile else None, b["joints"])
         lt = combined_loss(
-            o, b["image"], b["tactile"], b["joints"], alpha, smt=getattr(model, "smt", None)
+            o,
+            b["image"],
+            b["tactile"],
+            b["joints"],
+            alpha,
+            smt=getattr(model, "smt", None),
+            joints_weight=joints_weight,
         )
         for k, v in _terms(lt).items():
             sums[k] = sums.get(k, 0.0) + v * len(idx)
     model.train()
     return {k: v / len(dataset) for k, v in sums.items()}
+
+
+@torch.no_grad()
+def next_step_joint_error(model, dataset: DemoDataset) -> dict:
+    """Teacher-forced next-step joint error in rad (m for the gripper): the mean over demos and
+    ticks of |decoded prediction for t+1 - joints at t+1| per joint, and the same for "copying"
+    the joints at t (the error of predicting no motion), the bar a useful model must beat."""
+    model.eval()
+    b = dataset.batch(range(len(dataset)))
+    tac = b["tactile"] if model.cfg.use_tactile else None
+    o = model(b["image"], tac, b["joints"])
+    span = dataset.bounds.joints_hi - dataset.bounds.joints_lo  # [0, 1] -> rad, m
+    target = b["joints"][:, 1:] * span
+    pred = (o.joints[:, :-1] * span - target).abs().mean(dim=(0, 1))  # (8,)
+    copy = (b["joints"][:, :-1] * span - target).abs().mean(dim=(0, 1))
+    return {"model": pred.tolist(), "copy": copy.tolist()}
 
 
 # ---- the loss log and its plot (plumbing) ------------------------------------------------------
@@ -422,18 +486,21 @@ TERM_LABELS = {
 
 
 def plot_log(log_path, png_path=None, ax=None):
-    """Plot every loss term (train solid, validation dashed) and alpha over epochs."""
-    import matplotlib
-
-    if ax is None and png_path is not None:
-        matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
+    """Plot every loss term (train solid, validation dashed) and alpha over epochs, on ``ax`` or a
+    new figure; saved to ``png_path`` if given (without touching pyplot's backend)."""
     rows = read_log(log_path)
     if not rows:
         raise ValueError(f"{log_path}: empty loss log")
     if ax is None:
-        fig, ax = plt.subplots(figsize=(7, 4))
+        if png_path is not None:
+            from matplotlib.figure import Figure
+
+            fig = Figure(figsize=(7, 4))
+            ax = fig.subplots()
+        else:
+            import matplotlib.pyplot as plt
+
+            fig, ax = plt.subplots(figsize=(7, 4))
     else:
         fig = ax.figure
     ep = np.array([r["epoch"] for r in rows])
@@ -453,7 +520,6 @@ def plot_log(log_path, png_path=None, ax=None):
     fig.tight_layout()
     if png_path is not None:
         fig.savefig(png_path, dpi=110)
-        plt.close(fig)
     return ax
 
 
@@ -486,8 +552,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--val", type=int, default=3, help="demos held out (one per state in turn)")
     p.add_argument("--image-noise", type=float, default=0.02)
-    p.add_argument("--joints-noise", type=float, default=0.05)
+    p.add_argument("--joints-noise", type=float, default=0.005)
+    p.add_argument(
+        "--joint-loss",
+        choices=["per_joint", "paper"],
+        default=None,
+        help="g_a over joints (default) or over joints x bins as printed (--full: paper)",
+    )
     p.add_argument("--device", default="auto", help="auto, cpu or cuda")
+    p.add_argument(
+        "--release",
+        default=None,
+        metavar="PATH",
+        help="also write the final checkpoint without optimizer state to PATH (for committing)",
+    )
     p.add_argument(
         "--set",
         action="append",
@@ -519,6 +597,7 @@ def main(argv: list[str] | None = None) -> int:
         image_noise=a.image_noise,
         joints_noise=a.joints_noise,
         alpha_end_epoch=1000 if a.full else None,
+        joint_loss=a.joint_loss or ("paper" if a.full else "per_joint"),
         device=a.device,
     )
     try:
@@ -535,6 +614,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"zipdpl train: {e}", file=sys.stderr)
         return 2
     print(f"trained {tc.variant} for {epochs} epochs in {time.time() - t:.0f} s; wrote {path}")
+    if a.release:
+        print(f"released {release_checkpoint(path, a.release)}")
     return 0
 
 

@@ -1,0 +1,28 @@
+"""Solutions to notebook 06's exercises (kept out of the notebook)."""
+
+import numpy as np
+import torch
+
+
+def my_joint_bounds(x, min_range):
+    """Samples (N, C) -> (lo, hi), each (C,): each channel's min..max maps to [0.1, 0.9], with a
+    range of at least ``min_range`` centred on the channel's middle."""
+    x = np.asarray(x, dtype=np.float64)
+    x_min, x_max = x.min(axis=0), x.max(axis=0)  # (C,) per channel, over the samples
+    mid = (x_min + x_max) / 2
+    half = np.maximum(x_max - x_min, min_range) / 2  # the guard: never a zero range
+    half = half / (1 - 2 * 0.1)  # widen: the data's range -> [0.1, 0.9]
+    return mid - half, mid + half
+
+
+@torch.no_grad()
+def my_joint_error(model, bounds, demo):
+    """Mean |joints predicted for t+1 - joints at t+1| per joint (8,), rad (m for the gripper),
+    teacher-forced on the whole demo."""
+    image = bounds.scale_image(demo["image"])[None]  # (1, T, 3, 64, 64)
+    tactile = bounds.scale_tactile(demo["tactile"], clip=True)[None]  # (1, T, 6, 4, 4)
+    joints = bounds.scale_joints(demo["joints"], clip=True)[None]  # (1, T, 8)
+    out = model(image, tactile, joints)  # models without tactility ignore it
+    predicted = bounds.unscale_joints(out.joints[0, :-1])  # (T-1, 8): made at t, for t+1
+    truth = torch.as_tensor(demo["joints"][1:])  # (T-1, 8): the joints at t+1
+    return (predicted - truth).abs().mean(dim=0)
