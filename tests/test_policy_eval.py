@@ -24,7 +24,7 @@ def ckpts(tmp_path_factory):
 
 def test_act_is_the_models_step_scaled_back(ckpts, env):
     path = ckpts["D"]
-    policy = Policy.from_checkpoint(path)
+    policy = Policy.from_checkpoint(path, warmup_ticks=0)  # every prediction sent from tick 0
     model, bounds = model_from_checkpoint(load_checkpoint(path))
     off = load_checkpoint(path)["command_offset"].numpy()
     obs, _ = env.reset(seed=1000, options={"bag_state": "i"})
@@ -158,3 +158,21 @@ def test_demo_fast_writes_its_files(ckpts, tmp_path, capsys):
     assert sorted(trials) == ["i", "ii", "iii"] and all(t["ticks"] <= 20 for t in trials.values())
     out = capsys.readouterr().out
     assert "state (ii)" in out and str(tmp_path / "unzip.html") in out
+
+
+def test_warmup_holds_the_pose_then_sends_predictions(ckpts, env):
+    policy = Policy.from_checkpoint(ckpts["D"], warmup_ticks=2)
+    plain = Policy.from_checkpoint(ckpts["D"], warmup_ticks=0)
+    obs, _ = env.reset(seed=1002, options={"bag_state": "iii"})
+    policy.reset()
+    plain.reset()
+    for t in range(4):
+        a, b = policy.act(obs), plain.act(obs)
+        if t < 2:  # held: the measured arm joints, the gripper shut
+            np.testing.assert_array_equal(a[:7], obs["joints"][:7])
+            assert a[7] == 0.0
+        else:  # the model stepped through the same observations: the same prediction
+            np.testing.assert_allclose(a, b, atol=1e-6)
+        obs = dict(obs, joints=obs["joints"] + 0.01)  # a new observation (the robot stays put)
+    with pytest.raises(ValueError, match="warmup_ticks"):
+        Policy.from_checkpoint(ckpts["D"], warmup_ticks=-1)

@@ -133,6 +133,7 @@ def demo(
     seed: int = 1000,
     max_ticks: int | None = None,
     html: bool = True,
+    warmup_ticks: int | None = None,
 ) -> dict:
     """Run the three trials and write the files; returns {state: summary} and the paths."""
     from zipdpl.policy import Policy
@@ -140,13 +141,21 @@ def demo(
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    policy = Policy.from_checkpoint(checkpoint)
+    from zipdpl.policy import WARMUP_TICKS
+
+    warmup_ticks = WARMUP_TICKS if warmup_ticks is None else warmup_ticks
+    policy = Policy.from_checkpoint(checkpoint, warmup_ticks=warmup_ticks)
+    print(f"model {policy.name}; the robot holds still for the first {warmup_ticks} ticks")
     env = UnzipEnv()
     recorder = None
     if html:
+        import contextlib
+        import io
+
         from zipdpl.sim.viewer import HtmlRecorder
 
-        recorder = HtmlRecorder(env, framerate=10)
+        with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints its server's address
+            recorder = HtmlRecorder(env, framerate=10)
     summaries, files = {}, []
     for state in BAG_STATES:
         t0 = time.time()
@@ -179,11 +188,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=1000, help="trial seed (each state)")
     p.add_argument("--fast", action="store_true", help="20-tick trials (also: ZIPDPL_FAST=1)")
     p.add_argument("--no-html", action="store_true", help="skip the meshcat animation")
+    p.add_argument("--warmup", type=int, default=None, help="ticks held still first (policy.py)")
     a = p.parse_args(argv)
     max_ticks = 20 if a.fast else zipdpl.pick(None, 20)
     t0 = time.time()
     try:
-        res = demo(a.checkpoint, a.out, a.seed, max_ticks, html=not a.no_html)
+        res = demo(
+            a.checkpoint, a.out, a.seed, max_ticks, html=not a.no_html, warmup_ticks=a.warmup
+        )
     except ValueError as e:
         print(f"zipdpl demo: {e}", file=sys.stderr)
         return 2

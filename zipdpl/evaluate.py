@@ -44,7 +44,7 @@ def _trial(env, policy, seed, state, max_ticks):
 _worker = {}
 
 
-def _init_worker(checkpoint, command_offset, max_ticks):
+def _init_worker(checkpoint, command_offset, max_ticks, warmup_ticks):
     import torch
 
     torch.set_num_threads(1)
@@ -53,7 +53,7 @@ def _init_worker(checkpoint, command_offset, max_ticks):
 
     _worker["env"] = UnzipEnv()
     _worker["policy"] = Policy.from_checkpoint(
-        checkpoint, command_offset=command_offset, keep_history=False
+        checkpoint, command_offset=command_offset, keep_history=False, warmup_ticks=warmup_ticks
     )
     _worker["max_ticks"] = max_ticks
 
@@ -72,9 +72,13 @@ def evaluate(
     max_ticks: int | None = None,
     command_offset: bool = True,
     progress_bar: bool = True,
+    warmup_ticks: int | None = None,
 ) -> dict:
     """Run ``trials`` closed-loop trials per bag state; returns the results (``summarise``)."""
+    from zipdpl.policy import WARMUP_TICKS
     from zipdpl.train import load_checkpoint
+
+    warmup_ticks = WARMUP_TICKS if warmup_ticks is None else warmup_ticks
 
     for name, v in (("trials", trials), ("workers", workers)):
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -99,7 +103,7 @@ def evaluate(
         import torch
 
         threads = torch.get_num_threads()
-        _init_worker(checkpoint, command_offset, max_ticks)  # one thread, as the workers run
+        _init_worker(checkpoint, command_offset, max_ticks, warmup_ticks)  # one thread, as workers
         try:
             for job in jobs:
                 rows.append(_run_job(job))
@@ -111,7 +115,9 @@ def evaluate(
     else:
         ctx = mp.get_context("spawn")  # a fresh interpreter per worker: no forked torch threads
         with ctx.Pool(
-            workers, initializer=_init_worker, initargs=(str(checkpoint), command_offset, max_ticks)
+            workers,
+            initializer=_init_worker,
+            initargs=(str(checkpoint), command_offset, max_ticks, warmup_ticks),
         ) as pool:
             for r in pool.imap_unordered(_run_job, jobs):
                 rows.append(r)
@@ -129,6 +135,7 @@ def evaluate(
             "seeds": [seeds[0], seeds[-1]],
             "max_ticks": max_ticks,
             "command_offset": command_offset,
+            "warmup_ticks": warmup_ticks,
             "workers": workers,
             "wall_s": round(time.time() - t0, 1),
             "zipdpl_version": zipdpl.__version__,
@@ -198,6 +205,7 @@ def format_table(res: dict) -> str:
     foot = (
         f"{res.get('trials_per_state')} trials per state, seeds {seeds[0]}-{seeds[1]} in each "
         f"state; checkpoint {res.get('checkpoint')} (epoch {res.get('epoch')})"
+        + f"; warm-up {res.get('warmup_ticks')} ticks"
         + (f"; trials cut at {res['max_ticks']} ticks" if res.get("max_ticks") else "")
         if seeds
         else ""
@@ -244,6 +252,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", default=None, help="write the results here (JSON)")
     p.add_argument("--csv", default=None, help="write one row per trial here (CSV)")
     p.add_argument(
+        "--warmup", type=int, default=None, help="ticks the robot holds still first (policy.py)"
+    )
+    p.add_argument(
         "--no-command-offset", action="store_true", help="send the raw predictions (policy.py)"
     )
     a = p.parse_args(argv)
@@ -258,6 +269,7 @@ def main(argv: list[str] | None = None) -> int:
             states=a.states.split(","),
             max_ticks=max_ticks,
             command_offset=not a.no_command_offset,
+            warmup_ticks=a.warmup,
         )
     except ValueError as e:
         print(f"zipdpl evaluate: {e}", file=sys.stderr)

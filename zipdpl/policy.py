@@ -26,6 +26,14 @@ while its fingers stop on the 3 mm puller, so the measured opening the model pre
 target as is, would hold the puller with no force and drop it. The offset restores the demos'
 command. ``Policy(..., command_offset=False)`` turns it off for the experiment.
 
+A second one: **the warm-up**. For the first ``warmup_ticks`` ticks (default 5, 0.25 s) the robot
+holds its pose (the targets are the measured joints, the gripper shut) while the model steps
+through the real observations and its LSTM state builds up; from then on its predictions are
+sent. From a zero state the model's first predictions are its worst (the shipped D errs by about
+0.2 rad at t = 0 against 0.05 later, teacher-forced), and one such command throws the hand off the
+puller. ``warmup_ticks=0`` sends every prediction from the first tick, as the paper describes.
+docs/results.md gives both and how 5 was chosen (on seeds 2000-2009, not the evaluation seeds).
+
 Latency, observation in to action out: ``python -m zipdpl bench policy`` (target: <= 5 ms).
 """
 
@@ -38,6 +46,8 @@ from zipdpl.data import Bounds
 from zipdpl.model import DeepPredictiveModel
 from zipdpl.train import load_checkpoint, model_from_checkpoint
 
+WARMUP_TICKS = 5  # see the module docstring
+
 
 class Policy:
     """A trained ``DeepPredictiveModel`` as a 20 Hz controller: ``reset()``, then ``act(obs)``."""
@@ -49,6 +59,7 @@ class Policy:
         command_offset=None,
         keep_history: bool = True,
         name: str = "",
+        warmup_ticks: int = WARMUP_TICKS,
     ):
         self.model = model.eval().cpu()
         self.bounds = bounds
@@ -56,6 +67,9 @@ class Policy:
         self.command_offset = off.float().reshape(8)
         self.keep_history = keep_history
         self.name = name
+        if isinstance(warmup_ticks, bool) or not isinstance(warmup_ticks, int) or warmup_ticks < 0:
+            raise ValueError(f"warmup_ticks: expected an integer >= 0, got {warmup_ticks!r}")
+        self.warmup_ticks = warmup_ticks
         self.reset()
 
     @classmethod
@@ -73,6 +87,7 @@ class Policy:
     def reset(self):
         """Start a new trial: zero LSTM state, empty history."""
         self.state = None
+        self.tick = 0
         self.history: list[dict] = []
 
     @torch.no_grad()
@@ -91,6 +106,9 @@ class Policy:
         self.state = out.state
         target = b.unscale_joints(out.joints[0]) + self.command_offset  # (8,) rad, m
         action = target.numpy().astype(np.float32)
+        if self.tick < self.warmup_ticks:  # plumbing: hold the pose while the state builds up
+            action = np.append(np.asarray(obs["joints"], np.float32)[:7], 0.0).astype(np.float32)
+        self.tick += 1
         if self.keep_history:
             self.history.append(
                 {

@@ -78,8 +78,7 @@ class TrainConfig:
     """Std of Gaussian noise added to input images, in [0, 1] units (targets stay clean)."""
     joints_noise: float = 0.005
     """Std of Gaussian noise added to input joints, in [0, 1] units (the demos span 0.1..0.9):
-    about one tick's motion. 0.05 kept model D 10-20 times less precise than copying the joints
-    (docs/training.md)."""
+    about one tick's motion. 0.05 did no better or worse at 100 epochs (docs/training.md)."""
     joint_loss: str = "per_joint"
     """How g_a (SMT variants) is averaged: "per_joint", over the M joints (the usual cross-entropy,
     J = 1000 times Eq. AngleLoss), or "paper", over M x J as Eq. AngleLoss prints it. With "paper",
