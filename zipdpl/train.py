@@ -14,9 +14,10 @@ The run folder holds ``checkpoint.pt`` (the latest; what ``--resume`` and the po
 ``log.jsonl`` (one line per epoch: every loss term, alpha, the validation terms) and ``loss.png``.
 
 From Python: ``train(TrainConfig(variant="D", data="data/demos", epochs=300, out="out/train/D"))``.
-The default of 300 epochs is chosen for this project's 2-core CPU (about 20 minutes for model D on
-the 36 demos; docs/results.md gives the measured time and what it reaches); ``--full`` sets the
-paper's 10,000 with the alpha ramp over the first 1,000.
+The default of 300 epochs is what this project's 2-core CPU does in well under an hour (25-36
+minutes for model D on the 36 demos). It is far too few for a good policy: docs/results.md gives
+what it reaches. ``--full`` sets the paper's 10,000, with the alpha ramp over the first 1,000 and
+the printed g_a (for a GPU).
 
 Plumbing worth knowing: every random draw (initial weights, batch order, input noise) comes from
 ``seed``; checkpoints hold the random generators' states too, so a resumed run ends with the same
