@@ -12,7 +12,9 @@ early by success (progress >= 0.98) or a dropped puller. Seeds: trial k of every
 ``seed + k``; evaluation refuses seeds that made the checkpoint's demonstrations. Loads per state:
 ``load_max`` is the mean over successful trials of each trial's largest load, ``load_mean`` the mean
 of each trial's average load (N, the force of the pads on the puller), as the paper reports "max"
-and "avg". ``--workers`` runs trials in parallel processes (one torch thread each).
+and "avg". ``--workers`` runs trials in parallel processes (one torch thread each). They are
+spawned, so ``evaluate(..., workers=2)`` must be called from a script file, a notebook or the
+command line, not from code piped into ``python -`` (spawned workers re-import ``__main__``).
 """
 
 import argparse
