@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 import torch
-from tiny import make_tiny_demos
 
 from zipdpl.data import (
     MARGIN,
@@ -15,11 +14,6 @@ from zipdpl.data import (
     save_demo,
     split_demos,
 )
-
-
-@pytest.fixture(scope="module")
-def demos(tmp_path_factory):
-    return make_tiny_demos(tmp_path_factory.mktemp("demos"))
 
 
 def test_joint_bounds_map_the_demo_range_to_margins(demos):

@@ -30,3 +30,9 @@ def test_shipped_evaluation_is_consistent(name):
     for state, block in again["states"].items():
         assert block == res["states"][state]
     assert len(res["rows"]) == 90
+    # docs/results.md's Table I quotes these counts: it must follow the committed evaluation
+    docs = (CK.parents[2] / "docs" / "results.md").read_text()
+    counts = " | ".join(
+        f"{100 * b['success_rate']:.1f} % ({b['successes']}/30)" for b in res["states"].values()
+    )
+    assert counts in docs, f"docs/results.md does not quote {name}: {counts}"

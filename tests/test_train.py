@@ -5,7 +5,7 @@ import pickle
 
 import pytest
 import torch
-from tiny import make_tiny_demos, tiny_checkpoint, tiny_config
+from tiny import tiny_checkpoint, tiny_config
 
 import zipdpl.train as train_mod
 from zipdpl.policy import Policy
@@ -17,11 +17,6 @@ from zipdpl.train import (
     save_checkpoint,
     train,
 )
-
-
-@pytest.fixture(scope="module")
-def demos(tmp_path_factory):
-    return make_tiny_demos(tmp_path_factory.mktemp("demos"))
 
 
 def test_loss_decreases(demos, tmp_path):

@@ -20,12 +20,12 @@ shape and dtype; a truncated, foreign or malformed file raises ``ValueError`` na
 the field.
 """
 
-import os
-import tempfile
 import zipfile
 from pathlib import Path
 
 import numpy as np
+
+from zipdpl.atomic import atomic_path
 
 #: field -> (shape with None for the time axis, dtype kind); the time axis must agree across fields
 ARRAY_FIELDS = {
@@ -49,20 +49,9 @@ def save_demo(path, **fields) -> Path:
     """Write one demo to ``path`` (compressed .npz) atomically; fields: see the module docstring."""
     path = Path(path)
     _check(fields, path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     arrays = {k: np.asarray(v) for k, v in fields.items()}
-    fd, tmp = tempfile.mkstemp(prefix=path.stem + ".", suffix=".tmp.npz", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez_compressed(f, **arrays)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600 files; give the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_path(path, suffix=".tmp.npz") as tmp:
+        np.savez_compressed(tmp, **arrays)
     return path
 
 

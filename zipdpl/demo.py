@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 import zipdpl
+from zipdpl.atomic import write_text
 from zipdpl.sim.bag_states import BAG_STATES
 
 CHECKPOINT = Path(__file__).resolve().parents[1] / "data" / "sample" / "checkpoints" / "D.pt"
@@ -174,9 +175,7 @@ def demo(
         files.append(recorder.save(out / "unzip.html"))
         recorder.close()
     env.close()
-    tmp = out / "demo.json.tmp"
-    tmp.write_text(json.dumps({"checkpoint": str(checkpoint), "trials": summaries}, indent=1))
-    tmp.replace(out / "demo.json")
+    write_text(out / "demo.json", json.dumps({"checkpoint": str(checkpoint), "trials": summaries}))
     files.append(out / "demo.json")
     return {"trials": summaries, "files": files}
 

@@ -21,15 +21,14 @@ import argparse
 import csv
 import json
 import multiprocessing as mp
-import os
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
 import zipdpl
+from zipdpl.atomic import atomic_path
 from zipdpl.sim.bag_states import BAG_STATES
 
 DEFAULT_SEED = 1000  # demos are collected from seed 0 up; evaluation seeds start well above them
@@ -220,12 +219,8 @@ def write_results(res: dict, json_path=None, csv_path=None):
     for path, writer in ((json_path, _write_json), (csv_path, _write_csv)):
         if path is None:
             continue
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        with open(tmp, "w", newline="") as f:
+        with atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
             writer(res, f)
-        os.replace(tmp, path)
 
 
 def _write_json(res, f):

@@ -30,7 +30,6 @@ import dataclasses
 import json
 import os
 import sys
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,6 +39,7 @@ import torch
 from tqdm import tqdm
 
 import zipdpl
+from zipdpl.atomic import atomic_path, write_text
 from zipdpl.data import Bounds, DemoDataset, add_noise, find_demos, split_demos
 from zipdpl.losses import AlphaSchedule, combined_loss
 from zipdpl.model import DeepPredictiveModel, ModelConfig, get_variant
@@ -135,20 +135,10 @@ def config_from_dict(d: dict) -> ModelConfig:
 
 
 def save_checkpoint(path, payload: dict) -> Path:
-    """Write ``payload`` with torch.save to a temporary file, then rename: never half-written."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
+    """Write ``payload`` with torch.save atomically (zipdpl/atomic.py): never half-written."""
+    with atomic_path(path) as tmp:
         torch.save(payload, tmp)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return Path(path)
 
 
 REQUIRED_KEYS = ("format", "version", "variant", "config", "model", "bounds", "epoch")
@@ -227,9 +217,20 @@ def _check_config(tc: TrainConfig):
         raise ValueError(f"lr: expected a number in (0, 1), got {tc.lr!r}")
 
 
-def _terms(lt) -> dict:
-    """The loss terms as floats (None terms left out)."""
-    return lt.as_dict()
+def batch_loss(model, inputs: dict, targets: dict, alpha: float, joints_weight: float = 1.0):
+    """The combined loss g of one batch: the model run over ``inputs`` (image, tactile, joints,
+    as ``DemoDataset.batch`` gives them), its predictions compared with ``targets``."""
+    tactile = inputs["tactile"] if model.cfg.use_tactile else None
+    out = model(inputs["image"], tactile, inputs["joints"])
+    return combined_loss(
+        out,
+        targets["image"],
+        targets["tactile"],
+        targets["joints"],
+        alpha,
+        smt=getattr(model, "smt", None),
+        joints_weight=joints_weight,
+    )
 
 
 def train(tc: TrainConfig, resume: bool = False, progress_bar: bool = True, on_epoch=None):
@@ -342,18 +343,8 @@ def train(tc: TrainConfig, resume: bool = False, progress_bar: bool = True, on_e
             noisy = add_noise(clean, tc.image_noise, tc.joints_noise, generator=gen)
             clean = {k: v.to(device) for k, v in clean.items()}
             noisy = {k: v.to(device) for k, v in noisy.items()}
-            tac_in = noisy["tactile"] if cfg.use_tactile else None
-            o = model(noisy["image"], tac_in, noisy["joints"])
-            lt = combined_loss(
-                o,
-                clean["image"],
-                clean["tactile"],
-                clean["joints"],
-                alpha,
-                smt=getattr(model, "smt", None),
-                joints_weight=joints_weight,
-            )
-            terms = _terms(lt)
+            lt = batch_loss(model, noisy, clean, alpha, joints_weight)
+            terms = lt.as_dict()
             bad = [k for k, v in terms.items() if not np.isfinite(v)]
             if bad:
                 bar.close()
@@ -408,17 +399,8 @@ def evaluate_loss(
     for i in range(0, len(dataset), batch_size):
         idx = list(range(i, min(i + batch_size, len(dataset))))
         b = {k: v.to(device) for k, v in dataset.batch(idx).items()}
-        o = model(b["image"], b["tactile"] if model.cfg.use_tactile else None, b["joints"])
-        lt = combined_loss(
-            o,
-            b["image"],
-            b["tactile"],
-            b["joints"],
-            alpha,
-            smt=getattr(model, "smt", None),
-            joints_weight=joints_weight,
-        )
-        for k, v in _terms(lt).items():
+        lt = batch_loss(model, b, b, alpha, joints_weight)
+        for k, v in lt.as_dict().items():
             sums[k] = sums.get(k, 0.0) + v * len(idx)
     model.train()
     return {k: v / len(dataset) for k, v in sums.items()}
@@ -471,9 +453,7 @@ def _truncate_log(path: Path, epoch: int):
     if not path.exists():
         return
     rows = [r for r in read_log(path) if r["epoch"] < epoch]
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text("".join(json.dumps(r) + "\n" for r in rows))
-    os.replace(tmp, path)
+    write_text(path, "".join(json.dumps(r) + "\n" for r in rows))
 
 
 TERM_LABELS = {

@@ -25,6 +25,8 @@ import meshcat.transformations as tf
 import mujoco
 import numpy as np
 
+from zipdpl.atomic import write_text
+
 _ROT_Y_TO_Z = tf.rotation_matrix(np.pi / 2, [1, 0, 0])  # meshcat cylinders run along +y
 
 
@@ -157,12 +159,7 @@ class HtmlRecorder:
                 for kk in {k - 1, k, k + 1} & set(range(len(frames))):
                     fr["zipdpl"][frames[kk][0]].set_property("visible", "boolean", kk == k)
         vis.set_animation(anim, play=True, repetitions=1)
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(vis.static_html())
-        tmp.replace(path)
-        return path
+        return write_text(path, vis.static_html())
 
     def close(self):
         if self.own:
