@@ -135,3 +135,23 @@ def test_command_offset_is_the_gripper_squeeze(demos):
     assert np.all(d["action"][:, 7] == 0) and np.all(np.abs(d["joints"][:, 7] - 0.003) < 2e-4)
     assert -0.0032 < off[7] < -0.0028
     assert np.all(np.abs(off[:7]) < 5e-3)
+
+
+def test_windows_are_the_demo_ticks_they_name(demos):
+    files = find_demos(demos)
+    ds = DemoDataset(files)
+    b = ds.batch([4, 1], starts=[3, 11], length=6)
+    assert b["image"].shape == (2, 6, 3, 64, 64) and b["joints"].shape == (2, 6, 8)
+    d = load_demo(files[1])  # by hand with numpy, from the file: demo 1's ticks 11..16
+    np.testing.assert_allclose(
+        b["image"][1].numpy(), d["image"][11:17].transpose(0, 3, 1, 2) / 255.0, atol=1e-6
+    )
+    np.testing.assert_allclose(
+        b["joints"][1].numpy(), ds.bounds.scale_joints(d["joints"][11:17]).numpy(), atol=1e-6
+    )
+    tac = ds.bounds.scale_tactile(load_demo(files[4])["tactile"][3:9]).numpy()
+    np.testing.assert_allclose(b["tactile"][0].numpy(), tac, atol=1e-6)
+    with pytest.raises(ValueError, match="do not fit"):
+        ds.batch([0], starts=[16], length=6)  # 16 + 6 > 20 ticks
+    with pytest.raises(ValueError, match="one start per index"):
+        ds.batch([0, 1], starts=[0], length=6)

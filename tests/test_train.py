@@ -60,6 +60,15 @@ def test_resume_after_a_kill_is_exact(demos, tmp_path):
     r2 = read_log(tmp_path / "broken" / "log.jsonl")
     assert [r["epoch"] for r in r2] == [0, 1, 2, 3, 4]  # epoch 3 logged once, not twice
     assert [r["total"] for r in r1] == [r["total"] for r in r2]
+    times = [r["time"] for r in r2]  # training seconds, counted on across the resume
+    assert times == sorted(times)
+
+
+def test_resume_without_a_checkpoint_starts_a_clean_log(demos, tmp_path):
+    (tmp_path / "log.jsonl").write_text('{"epoch": 0, "total": 1.0, "time": 99.0}\n')  # a kill
+    train(tiny_config(demos, tmp_path, epochs=2), resume=True, progress_bar=False)
+    rows = read_log(tmp_path / "log.jsonl")
+    assert [r["epoch"] for r in rows] == [0, 1] and rows[0]["time"] < 99.0
 
 
 def test_resume_refuses_other_settings(demos, tmp_path):
@@ -192,3 +201,41 @@ def test_next_step_joint_error_against_numpy(demos, tmp_path):
     copy = np.abs(np.diff(raw, axis=1)).mean(axis=(0, 1))  # predicting no motion, by hand
     np.testing.assert_allclose(err["copy"], copy, rtol=1e-3, atol=1e-7)
     assert len(err["model"]) == 8 and all(e > 0 for e in err["model"])
+
+
+def test_windowed_training_makes_more_updates_and_resumes_exactly(demos, tmp_path, monkeypatch):
+    """window=L: T // L windows per demo per epoch (6 demos x 20 ticks, L=5: 24 windows, 8
+    batches of 3), each demo's first window at tick 0 (where a trial starts); the random starts
+    come from the seeded generator, so a resume is exact."""
+    seen = []
+    real = train_mod.DemoDataset.batch
+
+    def spy(self, indices, starts=None, length=None):
+        if starts is not None:
+            seen.extend(zip(list(map(int, indices)), list(map(int, starts)), strict=True))
+        return real(self, indices, starts, length)
+
+    monkeypatch.setattr(train_mod.DemoDataset, "batch", spy)
+    whole = tiny_checkpoint(demos, tmp_path / "whole", epochs=3, window=5)
+    monkeypatch.undo()
+    assert len(seen) == 3 * 24
+    for e in range(3):
+        epoch = seen[24 * e : 24 * (e + 1)]
+        for d in range(6):
+            starts = [s for i, s in epoch if i == d]
+            assert len(starts) == 4 and 0 in starts and all(0 <= s <= 15 for s in starts)
+
+    def kill_at_1(epoch, model, row):
+        if epoch == 1:
+            raise KeyboardInterrupt
+
+    tc = tiny_config(demos, tmp_path / "broken", epochs=3, window=5)
+    with pytest.raises(KeyboardInterrupt):
+        train(tc, progress_bar=False, on_epoch=kill_at_1)
+    _, resumed = train(tc, resume=True, progress_bar=False)
+    w1, w2 = load_checkpoint(whole)["model"], load_checkpoint(resumed)["model"]
+    assert all(torch.equal(w1[k], w2[k]) for k in w1)
+    with pytest.raises(ValueError, match="window: 50 ticks is longer"):
+        train(tiny_config(demos, tmp_path / "long", window=50), progress_bar=False)
+    with pytest.raises(ValueError, match="window: expected"):
+        train(tiny_config(demos, tmp_path / "one", window=1), progress_bar=False)

@@ -306,17 +306,41 @@ class DemoDataset(torch.utils.data.Dataset):
     def __getitem__(self, i: int) -> dict:
         return {k: v[0] for k, v in self.batch([i]).items()}
 
-    def batch(self, indices) -> dict:
+    def batch(self, indices, starts=None, length: int | None = None) -> dict:
         """Sequences ``indices`` stacked: image (B, T, 3, H, W), tactile (B, T, 6, 4, 4), joints
         (B, T, 8), all float32 in [0, 1] (tactile and joints of a validation set may stray beyond
-        it slightly; they are clipped)."""
+        it slightly; they are clipped).
+
+        With ``starts`` (B ints) and ``length`` L: the windows t = start .. start+L-1 of those
+        sequences instead, (B, L, ...) (the trainer's ``window``)."""
         idx = torch.as_tensor(indices, dtype=torch.long)
-        image = self._image[idx].permute(0, 1, 4, 2, 3).float().div_(255.0)
+        if starts is None:
+            image, tactile, joints = self._image[idx], self._tactile[idx], self._joints[idx]
+        else:
+            t = self.length
+            starts = torch.as_tensor(starts, dtype=torch.long)
+            if length is None or starts.shape != idx.shape:
+                raise ValueError("batch: starts needs one start per index, and a length")
+            if not (2 <= length <= t) or bool((starts < 0).any() | (starts + length > t).any()):
+                raise ValueError(
+                    f"batch: windows of length {length} at starts {starts.tolist()} do not fit "
+                    f"in sequences of {t} ticks (expected 2 <= length and start + length <= {t})"
+                )
+            ticks = starts[:, None] + torch.arange(length)  # (B, L)
+            rows = idx[:, None]
+            image, tactile = self._image[rows, ticks], self._tactile[rows, ticks]
+            joints = self._joints[rows, ticks]
+        image = image.permute(0, 1, 4, 2, 3).float().div_(255.0)
         return {
             "image": image.contiguous(),
-            "tactile": self._tactile[idx].clamp(0, 1),
-            "joints": self._joints[idx].clamp(0, 1),
+            "tactile": tactile.clamp(0, 1),
+            "joints": joints.clamp(0, 1),
         }
+
+    @property
+    def length(self) -> int:
+        """T, the ticks of every sequence."""
+        return int(self._joints.shape[1])
 
 
 def add_noise(batch: dict, image_std: float, joints_std: float, generator=None) -> dict:

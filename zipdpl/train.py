@@ -87,6 +87,12 @@ class TrainConfig:
     settled: after 12 epochs (24 updates) model D still predicts every joint's mean, 0.1-0.35 rad
     off, where "per_joint" has started to follow them (docs/results.md). The paper's 10,000 epochs
     leave time for that; a CPU run of a few hundred does not. ``--full`` uses "paper"."""
+    window: int | None = None
+    """Train on windows of this many ticks instead of whole sequences (None: whole sequences, as
+    the paper). Each epoch cuts T // window windows from every demo, the first at tick 0 (where
+    a trial starts), the others at random ticks, and shuffles them; each window starts from a
+    zero LSTM state. The same compute then makes T // window times more updates, from batches
+    mixed over demos and times (docs/training.md)."""
     alpha_start: float = 1e-4
     """alpha at epoch 0 (the paper: 1e-4)."""
     alpha_end: float = 0.1
@@ -213,8 +219,32 @@ def _check_config(tc: TrainConfig):
             raise ValueError(f"{name}: expected a number in [0, 1), got {v!r}")
     if tc.joint_loss not in ("per_joint", "paper"):
         raise ValueError(f"joint_loss: expected 'per_joint' or 'paper', got {tc.joint_loss!r}")
+    w = tc.window
+    if w is not None and (isinstance(w, bool) or not isinstance(w, int) or w < 2):
+        raise ValueError(f"window: expected None or an integer >= 2 ticks, got {w!r}")
     if not (isinstance(tc.lr, int | float) and 0 < tc.lr < 1):
         raise ValueError(f"lr: expected a number in (0, 1), got {tc.lr!r}")
+
+
+def _step(lt, opt, epoch, ckpt_path, bar):
+    """One Adam step on the loss ``lt``, or ``TrainingDiverged`` if a term is NaN or inf."""
+    terms = lt.as_dict()
+    bad = [k for k, v in terms.items() if not np.isfinite(v)]
+    if bad:
+        bar.close()
+        good = load_checkpoint(ckpt_path)["epoch"] if ckpt_path.exists() else None
+        raise TrainingDiverged(
+            f"loss term {bad[0]!r} became {terms[bad[0]]} at epoch {epoch}; "
+            + (
+                f"the last good checkpoint {ckpt_path} (epoch {good}) is kept"
+                if good is not None
+                else "no checkpoint had been written yet"
+            )
+            + ". Try a smaller --lr."
+        )
+    opt.zero_grad(set_to_none=True)
+    lt.total.backward()
+    opt.step()
 
 
 def batch_loss(model, inputs: dict, targets: dict, alpha: float, joints_weight: float = 1.0):
@@ -253,6 +283,10 @@ def train(tc: TrainConfig, resume: bool = False, progress_bar: bool = True, on_e
     files = find_demos(tc.data)
     train_files, val_files = split_demos(files, tc.val_demos, tc.seed)
     train_set = DemoDataset(train_files)
+    if tc.window is not None and tc.window > train_set.length:
+        raise ValueError(
+            f"window: {tc.window} ticks is longer than the demos ({train_set.length} ticks)"
+        )
     val_set = DemoDataset(val_files, bounds=train_set.bounds) if val_files else None
 
     torch.manual_seed(tc.seed)  # the initial weights
@@ -289,8 +323,10 @@ def train(tc: TrainConfig, resume: bool = False, progress_bar: bool = True, on_e
         torch.set_rng_state(ckpt["torch_rng"])
         start = ckpt["epoch"]
         _truncate_log(log_path, start)
-    elif not resume:
+    else:  # a fresh run: no rows of an earlier one (e.g. killed before its first checkpoint)
         log_path.unlink(missing_ok=True)
+    done = read_log(log_path) if start else []
+    elapsed = done[-1]["time"] if done else 0.0  # the log's "time" counts all sessions
     if start >= tc.epochs:
         return model.eval(), ckpt_path
 
@@ -336,34 +372,30 @@ def train(tc: TrainConfig, resume: bool = False, progress_bar: bool = True, on_e
         alpha = schedule(epoch)
         model.train()
         sums: dict[str, float] = {}
-        perm = torch.randperm(n, generator=gen)
-        batches = [perm[i : i + tc.batch_size] for i in range(0, n, tc.batch_size)]
-        for idx in batches:
-            clean = train_set.batch(idx)
+        if tc.window is None:  # the paper: batches of whole sequences
+            items, starts = torch.randperm(n, generator=gen), None
+        else:  # T // window windows per demo: the first at tick 0, the others anywhere
+            per = train_set.length // tc.window
+            items = torch.arange(n).repeat_interleave(per)
+            starts = torch.randint(0, train_set.length - tc.window + 1, items.shape, generator=gen)
+            starts[::per] = 0
+            order = torch.randperm(len(items), generator=gen)
+            items, starts = items[order], starts[order]
+        m = len(items)
+        for i in range(0, m, tc.batch_size):
+            idx = items[i : i + tc.batch_size]
+            if starts is None:
+                clean = train_set.batch(idx)
+            else:
+                clean = train_set.batch(idx, starts[i : i + tc.batch_size], tc.window)
             noisy = add_noise(clean, tc.image_noise, tc.joints_noise, generator=gen)
             clean = {k: v.to(device) for k, v in clean.items()}
             noisy = {k: v.to(device) for k, v in noisy.items()}
             lt = batch_loss(model, noisy, clean, alpha, joints_weight)
-            terms = lt.as_dict()
-            bad = [k for k, v in terms.items() if not np.isfinite(v)]
-            if bad:
-                bar.close()
-                good = load_checkpoint(ckpt_path)["epoch"] if ckpt_path.exists() else None
-                raise TrainingDiverged(
-                    f"loss term {bad[0]!r} became {terms[bad[0]]} at epoch {epoch}; "
-                    + (
-                        f"the last good checkpoint {ckpt_path} (epoch {good}) is kept"
-                        if good is not None
-                        else "no checkpoint had been written yet"
-                    )
-                    + ". Try a smaller --lr."
-                )
-            opt.zero_grad(set_to_none=True)
-            lt.total.backward()
-            opt.step()
-            for k, v in terms.items():
+            _step(lt, opt, epoch, ckpt_path, bar)
+            for k, v in lt.as_dict().items():
                 sums[k] = sums.get(k, 0.0) + v * len(idx)
-        row = {"epoch": epoch, "alpha": alpha, **{k: v / n for k, v in sums.items()}}
+        row = {"epoch": epoch, "alpha": alpha, **{k: v / m for k, v in sums.items()}}
         if val_set is not None and ((epoch + 1) % tc.val_every == 0 or epoch + 1 == tc.epochs):
             row.update(
                 {
@@ -373,7 +405,7 @@ def train(tc: TrainConfig, resume: bool = False, progress_bar: bool = True, on_e
                     ).items()
                 }
             )
-        row["time"] = round(time.time() - t0, 2)
+        row["time"] = round(elapsed + time.time() - t0, 2)
         _append_log(log_path, row)
         bar.set_postfix({k: f"{row[k]:.4g}" for k in ("total", "image", "joints") if k in row})
         if on_epoch is not None:
@@ -539,6 +571,13 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="g_a over joints (default) or over joints x bins as printed (--full: paper)",
     )
+    p.add_argument(
+        "--window",
+        type=int,
+        default=None,
+        metavar="L",
+        help="train on windows of L ticks, T // L per demo (default: whole sequences)",
+    )
     p.add_argument("--device", default="auto", help="auto, cpu or cuda")
     p.add_argument(
         "--release",
@@ -576,6 +615,7 @@ def main(argv: list[str] | None = None) -> int:
         val_demos=a.val,
         image_noise=a.image_noise,
         joints_noise=a.joints_noise,
+        window=a.window,
         alpha_end_epoch=1000 if a.full else None,
         joint_loss=a.joint_loss or ("paper" if a.full else "per_joint"),
         device=a.device,
