@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: setup test lint format lab bench demo clean
+.PHONY: setup test lint format lab bench reproduce demo clean
 
 # The virtual environment, from the pinned environment.txt, with zipdpl installed editable.
 $(STAMP): environment.txt pyproject.toml
@@ -34,10 +34,14 @@ format: $(STAMP)
 lab: $(STAMP)
 	$(VENV)/bin/jupyter lab --ip=127.0.0.1 --notebook-dir=notebooks
 
+# Every speed figure of docs/performance.md, measured on this machine (a few minutes).
 bench: $(STAMP)
-	$(PY) -m zipdpl bench model
-	MUJOCO_GL=egl $(PY) -m zipdpl bench sim
-	MUJOCO_GL=egl $(PY) -m zipdpl bench policy
+	MUJOCO_GL=egl $(PY) -m zipdpl bench
+
+# The ablation A-E with the paper's protocol: Tables I and II in docs/results.md (hours on a CPU;
+# it resumes where it stopped).
+reproduce: $(STAMP)
+	MUJOCO_GL=egl $(PY) -m zipdpl reproduce
 
 # The main job: the shipped model D unzips the bag in each bag state; files in out/demo/.
 demo: $(STAMP)

@@ -6,6 +6,7 @@ Commands:
   collect        record scripted demonstrations (docs/simulation.md)
   train          train a model on demonstrations (zipdpl/train.py)
   evaluate       closed-loop trials: the paper's Tables I and II (zipdpl/evaluate.py)
+  reproduce      the ablation A-E: Tables I and II in docs/results.md (zipdpl/reproduce.py)
   demo           the main job: the shipped model unzips the bag in each state (zipdpl/demo.py)
 """
 
@@ -26,12 +27,14 @@ def main(argv=None) -> int:
         from zipdpl.train import main as run
     elif command == "evaluate":
         from zipdpl.evaluate import main as run
+    elif command == "reproduce":
+        from zipdpl.reproduce import main as run
     elif command == "demo":
         from zipdpl.demo import main as run
     else:
         print(
             f"zipdpl: unknown command {command!r}; expected one of: bench, collect, train, "
-            "evaluate, demo",
+            "evaluate, reproduce, demo",
             file=sys.stderr,
         )
         return 2

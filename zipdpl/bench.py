@@ -1,4 +1,5 @@
-"""Benchmarks: ``python -m zipdpl bench model``, ``bench sim`` and ``bench policy``.
+"""Benchmarks: ``python -m zipdpl bench`` (all of them), or one: ``bench model``, ``bench sim``,
+``bench policy``, ``bench eval``. docs/performance.md keeps the figures and what bounds each.
 
 ``bench policy`` times one closed-loop tick of ``Policy.act`` (observation in, joint targets out:
 scaling, ``model.step``, SMT decode, scaling back) on real observations from the simulator, with
@@ -14,10 +15,17 @@ torch's default threads and with one thread (as evaluation workers run).
 - the closed-loop latency of one ``step`` (batch 1, no gradient);
 - the parameter count of every variant A-E.
 Each time is the median of ``--repeats`` runs after one warm-up. Figures go to docs/model.md.
+
+``bench eval`` times closed-loop evaluation trials (``zipdpl.evaluate``) of the shipped checkpoint
+with 1 worker and with one per CPU core: trials per minute and simulated ticks per second (trials
+end early on success or a drop, so both are given). ``bench`` alone also prints the wall time of
+the whole reproduction (``python -m zipdpl reproduce``) as its committed rows recorded it; that one
+is read, not measured again (it takes hours).
 """
 
 import argparse
 import json
+import os
 import platform
 import statistics
 import time
@@ -162,6 +170,57 @@ def bench_policy(checkpoint=None, ticks: int = 200) -> dict:
     return out
 
 
+def bench_eval(checkpoint=None, trials: int = 2, workers: int | None = None) -> dict:
+    """Evaluation speed: ``trials`` per bag state, with 1 worker and with ``workers`` (default:
+    one per CPU core)."""
+    from zipdpl.demo import CHECKPOINT
+    from zipdpl.evaluate import evaluate
+
+    checkpoint = checkpoint or CHECKPOINT
+    workers = workers or os.cpu_count() or 1
+    out = {"checkpoint": str(checkpoint), "trials_per_state": trials, "runs": []}
+    for w in sorted({1, workers}):
+        t0 = time.perf_counter()
+        res = evaluate(checkpoint, trials=trials, workers=w, progress_bar=False)
+        wall = time.perf_counter() - t0
+        ticks = sum(r["ticks"] for r in res["rows"])
+        out["runs"].append(
+            {
+                "workers": w,
+                "trials": len(res["rows"]),
+                "wall_s": wall,
+                "trials_per_min": 60 * len(res["rows"]) / wall,
+                "ticks_per_s": ticks / wall,
+                "mean_ticks": ticks / len(res["rows"]),
+            }
+        )
+    return out
+
+
+def print_eval_report(r: dict) -> None:
+    print(f"zipdpl bench eval  ({platform.machine()}, {os.cpu_count()} cores), {r['checkpoint']}")
+    for x in r["runs"]:
+        print(
+            f"  {x['workers']} worker(s): {x['trials']} trials in {x['wall_s']:.1f} s = "
+            f"{x['trials_per_min']:.1f} trials/min, {x['ticks_per_s']:.0f} ticks/s "
+            f"(mean trial {x['mean_ticks']:.0f} of 200 ticks; includes the workers' start-up)"
+        )
+
+
+def reproduction_time(rows_dir=None) -> dict | None:
+    """The recorded wall time of the reproduction: the training and evaluation seconds that its
+    committed rows hold (None when there are none)."""
+    from zipdpl.reproduce import DEFAULT_ROWS, load_rows
+
+    try:
+        rows = load_rows(rows_dir or DEFAULT_ROWS)
+    except ValueError:
+        return None
+    train = sum(r.get("train_s") or 0 for r in rows)
+    ev = sum(r.get("eval_s") or 0 for r in rows)
+    return {"runs": len(rows), "train_s": train, "eval_s": ev, "total_s": train + ev}
+
+
 def print_policy_report(r: dict) -> None:
     print(f"zipdpl bench policy  ({platform.machine()}, torch {torch.__version__})")
     print(
@@ -191,7 +250,14 @@ def main(argv=None) -> int:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("what", choices=["model", "sim", "policy"], help="what to benchmark")
+    parser.add_argument(
+        "what",
+        nargs="?",
+        default="all",
+        choices=["all", "model", "sim", "policy", "eval"],
+        help="what to benchmark (default: all)",
+    )
+    parser.add_argument("--trials", type=int, default=2, help="bench eval: trials per bag state")
     parser.add_argument("--checkpoint", default=None, help="bench policy: the checkpoint")
     parser.add_argument("--variant", default="D", choices=sorted(VARIANTS))
     parser.add_argument("--repeats", type=int, default=3, help="timed runs (the median is shown)")
@@ -200,6 +266,8 @@ def main(argv=None) -> int:
     parser.add_argument("--batch", type=int, default=18, help="sequences per batch")
     parser.add_argument("--json", help="also write the figures to this JSON file")
     args, rest = parser.parse_known_args(argv)
+    if args.what == "all":
+        return _bench_all(args, parser)
     if args.what == "sim":
         try:
             from zipdpl.sim import bench as sim_bench
@@ -208,9 +276,13 @@ def main(argv=None) -> int:
         return sim_bench.main(rest)
     if rest:
         parser.error(f"unrecognized arguments: {' '.join(rest)}")
-    if args.what == "policy":
-        r = bench_policy(args.checkpoint)
-        print_policy_report(r)
+    if args.what in ("policy", "eval"):
+        if args.what == "policy":
+            r = bench_policy(args.checkpoint)
+            print_policy_report(r)
+        else:
+            r = bench_eval(args.checkpoint, args.trials)
+            print_eval_report(r)
         if args.json:
             with open(args.json, "w") as f:
                 json.dump(r, f, indent=2)
@@ -226,4 +298,45 @@ def main(argv=None) -> int:
     if args.json:
         with open(args.json, "w") as f:
             json.dump(r, f, indent=2)
+    return 0
+
+
+def _bench_all(args, parser) -> int:
+    """Every benchmark, one after the other, on this machine; then the recorded reproduction."""
+    from zipdpl.sim import bench as sim_bench
+
+    figures = {}
+    r = sim_bench.bench(3)
+    sim_bench.print_report(r, 3)
+    figures["sim"] = r
+    r = bench_model(
+        args.variant,
+        repeats=args.repeats,
+        sequences=args.sequences,
+        steps=args.steps,
+        batch=args.batch,
+    )
+    print_model_report(r)
+    figures["model"] = r
+    r = bench_policy(args.checkpoint)
+    print_policy_report(r)
+    figures["policy"] = r
+    r = bench_eval(args.checkpoint, args.trials)
+    print_eval_report(r)
+    figures["eval"] = r
+    r = reproduction_time()
+    figures["reproduction"] = r
+    if r is None:
+        print(
+            "reproduction: no committed rows in data/sample/ablation (python -m zipdpl reproduce)"
+        )
+    else:
+        print(
+            f"reproduction (recorded by its {r['runs']} committed runs, not timed now): "
+            f"{r['total_s'] / 3600:.2f} h = training {r['train_s'] / 3600:.2f} h + "
+            f"evaluation {r['eval_s'] / 3600:.2f} h"
+        )
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(figures, f, indent=2)
     return 0

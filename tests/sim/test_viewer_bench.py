@@ -54,3 +54,11 @@ def test_viewer_mirrors_every_visible_geom(env):
     arm = {i for i in drawn if m.body(m.geom_bodyid[i]).name.startswith("link")}
     assert arm and arm <= mirrored
     assert mirrored == drawn
+
+
+def test_bench_times_the_render_apart():
+    r = bench.bench(episodes=1, frames=5)
+    assert r["render_ms"] > 0 and r["episode_no_render_s"] > 0
+    # without the render the same episode cannot be slower by more than timing noise
+    assert r["episode_no_render_s"] < 1.5 * r["episode_s"]
+    assert r["real_time_factor"] == 10.0 / r["episode_s"]

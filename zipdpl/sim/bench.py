@@ -19,9 +19,8 @@ import numpy as np
 from zipdpl.sim.env import CONTROL_HZ, EPISODE_TICKS, UnzipEnv
 
 
-def bench(episodes: int = 3, bag_state: str = "i") -> dict:
-    env = UnzipEnv()
-    times, steps_phys = [], 0
+def _episodes(env, episodes, bag_state):
+    times = []
     for e in range(episodes):
         obs, _ = env.reset(seed=e, options={"bag_state": bag_state})
         a = obs["joints"].copy()
@@ -32,31 +31,52 @@ def bench(episodes: int = 3, bag_state: str = "i") -> dict:
             if term or trunc:
                 break
         times.append(time.perf_counter() - t)
-        steps_phys = EPISODE_TICKS * env.n_substeps
+    return float(np.median(times))
+
+
+def bench(episodes: int = 3, bag_state: str = "i", frames: int = 200) -> dict:
+    """Episode time with the 64x64 wrist render and without it (the render replaced by a fixed
+    image, so physics, tactility and the zipper are left), and the render alone per frame."""
+    env = UnzipEnv()
+    ep = _episodes(env, episodes, bag_state)
+    env.render_view("wrist", env.image_size)  # warm-up
+    t = time.perf_counter()
+    for _ in range(frames):
+        env.render_view("wrist", env.image_size)
+    render_ms = 1e3 * (time.perf_counter() - t) / frames
+    still = env.render_view("wrist", env.image_size)
+    env.render_view = lambda camera="wrist", size=256: still  # benchmark only: no rendering
+    ep_no_render = _episodes(env, episodes, bag_state)
     dt = env.model.opt.timestep
+    steps_phys = EPISODE_TICKS * env.n_substeps
+    del env.render_view
     env.close()
-    ep = float(np.median(times))
     return {
         "episode_s": ep,
         "ticks_per_s": EPISODE_TICKS / ep,
         "real_time_factor": EPISODE_TICKS / CONTROL_HZ / ep,
+        "episode_no_render_s": ep_no_render,
+        "ticks_per_s_no_render": EPISODE_TICKS / ep_no_render,
+        "real_time_factor_no_render": EPISODE_TICKS / CONTROL_HZ / ep_no_render,
+        "render_ms": render_ms,
         "timestep": dt,
         "physics_steps": steps_phys,
         "mujoco": mujoco.__version__,
     }
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m zipdpl bench", description=__doc__.split("\n")[0])
-    p.add_argument("what", nargs="?", default="sim", choices=["sim"], help="what to benchmark")
-    p.add_argument("--episodes", type=int, default=3, help="episodes to time (median reported)")
-    a = p.parse_args(argv)
-    r = bench(a.episodes)
+def print_report(r: dict, episodes: int) -> None:
     print(
         f"episode (200 ticks, 64x64 render + tactile): {r['episode_s']:.2f} s "
-        f"(median of {a.episodes})"
+        f"(median of {episodes})"
     )
     print(f"ticks/s: {r['ticks_per_s']:.0f}   real-time factor: {r['real_time_factor']:.1f}x")
+    print(
+        f"without rendering: {r['episode_no_render_s']:.2f} s per episode, "
+        f"{r['ticks_per_s_no_render']:.0f} ticks/s, "
+        f"real-time factor {r['real_time_factor_no_render']:.1f}x"
+    )
+    print(f"render of one 64x64 wrist frame: {r['render_ms']:.2f} ms")
     print(
         f"physics timestep: {r['timestep'] * 1000:.1f} ms "
         f"({r['physics_steps']} steps per episode), "
@@ -66,6 +86,15 @@ def main(argv: list[str] | None = None) -> int:
         "target: <= 2 s per episode on one core"
         + (" (met)" if r["episode_s"] <= 2 else " (NOT met)")
     )
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m zipdpl bench", description=__doc__.split("\n")[0])
+    p.add_argument("what", nargs="?", default="sim", choices=["sim"], help="what to benchmark")
+    p.add_argument("--episodes", type=int, default=3, help="episodes to time (median reported)")
+    a = p.parse_args(argv)
+    r = bench(a.episodes)
+    print_report(r, a.episodes)
     return 0
 
 

@@ -1,0 +1,14 @@
+"""Solutions to notebook 08's exercises (kept out of the notebook)."""
+
+import math
+
+from zipdpl.model import ModelConfig
+
+
+def my_standard_error(successes, trials):
+    rate = successes / trials
+    return rate, math.sqrt(rate * (1 - rate) / trials)
+
+
+def my_variant():
+    return ModelConfig(num_points=8)  # model D with twice the attention points

@@ -1,0 +1,147 @@
+"""Experiments and the reproduction: variants resolve to the nearest named model, a run is
+trained and evaluated once and reused after, the tables aggregate seeds as numpy does by hand."""
+
+import json
+
+import numpy as np
+import pytest
+from tiny import TINY
+
+from zipdpl.experiment import experiment, resolve, variant_name
+from zipdpl.model import VARIANTS, ModelConfig, get_variant
+from zipdpl.reproduce import BEGIN, END, aggregate, load_rows, reproduce, tables_markdown
+
+
+def test_a_variant_is_the_nearest_named_model_plus_its_changes():
+    assert resolve(ModelConfig(num_points=8)) == ("D", {"num_points": 8})
+    assert resolve(VARIANTS["B"]) == ("B", {})
+    assert resolve(get_variant("A", hidden=50)) == ("A", {"hidden": 50})
+    assert resolve("E") == ("E", {})
+    assert variant_name(get_variant("C", num_points=2, hidden=8)) == "C+hidden=8+num_points=2"
+    with pytest.raises(ValueError, match="variant"):
+        resolve("F")
+    with pytest.raises(ValueError, match="ModelConfig"):
+        resolve(3)
+
+
+def _kw(demos):
+    return dict(setting="fast", window=None, data=str(demos), batch_size=3, progress_bar=False)
+
+
+def test_experiment_row_matches_its_evaluation_and_is_reused(demos, tmp_path):
+    cfg = get_variant("D", **TINY)
+    run = tmp_path / "run"
+    row = experiment(cfg, trials=2, out=str(run), **_kw(demos))
+    res = json.loads((run / "eval.json").read_text())
+    # the row, by hand from the evaluation's trial rows
+    for st in ("i", "ii", "iii"):
+        trials = [r for r in res["rows"] if r["bag_state"] == st]
+        assert len(trials) == 2
+        ok = [r for r in trials if r["success"]]
+        assert row["successes"][st] == len(ok)
+        assert row["success"][st] == len(ok) / 2
+        if ok:
+            assert row["load"][st][0] == pytest.approx(np.mean([r["load_max"] for r in ok]))
+        else:
+            assert row["load"][st] is None
+    assert row["success"]["all"] == sum(r["success"] for r in res["rows"]) / 6
+    assert row["name"] == variant_name(cfg) and row["epochs"] == 1
+    # called again: neither trained nor evaluated again
+    stamp = [(run / f).stat().st_mtime_ns for f in ("checkpoint.pt", "eval.json")]
+    assert experiment(cfg, trials=2, out=str(run), **_kw(demos)) == row
+    assert [(run / f).stat().st_mtime_ns for f in ("checkpoint.pt", "eval.json")] == stamp
+    # another protocol: evaluated again, not retrained
+    row3 = experiment(cfg, trials=3, out=str(run), **_kw(demos))
+    assert row3["trials_per_state"] == 3 and (run / "checkpoint.pt").stat().st_mtime_ns == stamp[0]
+    with pytest.raises(ValueError, match="setting"):
+        experiment(cfg, setting="huge", out=str(run))
+
+
+def _row(name, seed, succ, load=None):
+    states = ("i", "ii", "iii")
+    return {
+        "name": name,
+        "seed": seed,
+        "epochs": 300,
+        "trials_per_state": 10,
+        "success": {
+            **{k: s / 10 for k, s in zip(states, succ, strict=True)},
+            "all": sum(succ) / 30,
+        },
+        "successes": {**dict(zip(states, succ, strict=True)), "all": sum(succ)},
+        "load": load or {k: None for k in states},
+        "mean_progress": 0.5,
+        "dropped": 3,
+    }
+
+
+def test_tables_average_over_seeds():
+    rows = [
+        _row("B", 0, (5, 0, 10), {"i": (10.0, 5.0), "ii": None, "iii": (20.0, 8.0)}),
+        _row("B", 1, (10, 0, 0), {"i": (14.0, 7.0), "ii": None, "iii": None}),
+        _row("D", 0, (10, 10, 10)),
+    ]
+    agg = aggregate(rows)
+    assert agg["B"]["success"]["i"] == pytest.approx((np.mean([0.5, 1.0]), np.std([0.5, 1.0])))
+    assert agg["B"]["success"]["all"][0] == pytest.approx(np.mean([15 / 30, 10 / 30]))
+    # loads: the mean over the seeds that had successes in that state
+    assert agg["B"]["load"]["i"] == pytest.approx((12.0, 6.0))
+    assert agg["B"]["load"]["iii"] == pytest.approx((20.0, 8.0))
+    md = tables_markdown(rows)
+    assert "| B | 0, 1 | 75.0 % ± 25.0 [83.3 %] | 0.0 % ± 0.0 [0.0 %] |" in md
+    assert "| D | 0 | 100.0 % [96.7 %] |" in md  # one seed: no spread
+    assert "| B | 12.0 / 6.0 [15.8 / 8.0] | 20.0 / 8.0 [22.5 / 10.1] |" in md
+    assert "| D | - [12.5 / 7.8] | - [14.7 / 8.0] |" in md
+
+
+def test_reproduce_resumes_and_writes_the_tables(demos, tmp_path):
+    doc = tmp_path / "results.md"
+    doc.write_text(f"# Results\n\nhand-written text\n\n{BEGIN}\nold\n{END}\n\nmore text\n")
+    dirs = dict(
+        rows_dir=tmp_path / "rows",
+        checkpoints_dir=tmp_path / "ckpt",
+        doc=doc,
+        chart=tmp_path / "chart.png",
+        out=str(tmp_path / "runs"),
+    )
+    kw = dict(_kw(demos), overrides=dict(TINY), workers=1, trials=1)
+    kw.pop("progress_bar")
+    rows = reproduce("AD", seeds=(0, 1), progress_bar=False, **kw, **dirs)
+    assert [(r["variant"], r["seed"]) for r in rows] == [("A", 0), ("D", 0), ("A", 1), ("D", 1)]
+    assert sorted(p.name for p in (tmp_path / "ckpt").iterdir()) == ["A.pt", "D.pt"]
+    text = doc.read_text()
+    assert "hand-written text" in text and "more text" in text and "old" not in text
+    assert text.count(BEGIN) == 1 and "Table I" in text
+    assert (tmp_path / "chart.png").stat().st_size > 1000
+    assert len(load_rows(tmp_path / "rows")) == 4
+    stamp = (tmp_path / "runs" / "D_s1" / "checkpoint.pt").stat().st_mtime_ns
+    again = reproduce("AD", seeds=(0, 1), progress_bar=False, **kw, **dirs)
+    assert again == rows  # finished runs reused
+    assert (tmp_path / "runs" / "D_s1" / "checkpoint.pt").stat().st_mtime_ns == stamp
+    with pytest.raises(ValueError, match="letters among ABCDE"):
+        reproduce("AX", **kw, **dirs)
+
+
+def test_bench_eval_and_the_recorded_reproduction_time(demos, tmp_path, capsys):
+    from tiny import tiny_checkpoint
+
+    from zipdpl.bench import bench_eval, print_eval_report, reproduction_time
+
+    ckpt = tiny_checkpoint(demos, tmp_path / "run", epochs=1)
+    r = bench_eval(ckpt, trials=1, workers=1)
+    (x,) = r["runs"]
+    assert x["trials"] == 3 and x["trials_per_min"] == pytest.approx(60 * 3 / x["wall_s"])
+    print_eval_report(r)
+    assert "trials/min" in capsys.readouterr().out
+    rows = tmp_path / "rows"
+    rows.mkdir()
+    for i, (t, e) in enumerate([(100.0, 10.0), (200.0, 20.5)]):
+        row = dict(_row("A", i, (1, 1, 1)), train_s=t, eval_s=e)
+        (rows / f"A_s{i}.json").write_text(json.dumps(row))
+    assert reproduction_time(rows) == {
+        "runs": 2,
+        "train_s": 300.0,
+        "eval_s": 30.5,
+        "total_s": 330.5,
+    }
+    assert reproduction_time(tmp_path / "none") is None

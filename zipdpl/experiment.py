@@ -1,0 +1,220 @@
+"""Experiments: train a model variant and evaluate it in one call, and the paper's ablation A-E.
+
+Paper, Sec. IV-D and Tables I-II: five models (A-E) trained on the same demonstrations and each
+tried 30 times per initial bag state; Table I gives the success rates, Table II the fingertip
+loads of B (without tactility) and D (with it) in states (i) and (iii). Here a *variant* is a
+``ModelConfig``: one of A-E or any change of it, e.g. ``ModelConfig(num_points=8)``.
+
+    from zipdpl.experiment import experiment
+    row = experiment(ModelConfig(num_points=8))   # the class setting: a few minutes on a laptop
+    row = experiment("B", epochs=300, trials=30)   # the paper's protocol, as `reproduce` runs it
+
+``experiment`` trains (resuming a run folder it finds unfinished, skipping one that is finished),
+evaluates with ``zipdpl.evaluate`` (reusing an evaluation of the same checkpoint and protocol) and
+returns one row of Table I/II. ``python -m zipdpl reproduce`` runs A-E over several training
+seeds and writes the tables (``zipdpl.reproduce``).
+"""
+
+import json
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import zipdpl
+from zipdpl.atomic import write_text
+from zipdpl.model import VARIANTS, ModelConfig, get_variant
+from zipdpl.sim.bag_states import BAG_STATES
+
+# The paper's Table I (success rate, %) and Table II (fingertip load, N), as printed.
+PAPER_SUCCESS = {
+    "A": {"i": 23.3, "ii": 0.0, "iii": 26.7, "all": 16.7},
+    "B": {"i": 83.3, "ii": 0.0, "iii": 86.7, "all": 56.7},
+    "C": {"i": 63.3, "ii": 23.3, "iii": 36.7, "all": 41.1},
+    "D": {"i": 96.7, "ii": 86.7, "iii": 96.7, "all": 93.3},
+    "E": {"i": 63.3, "ii": 63.3, "iii": 56.7, "all": 61.1},
+}
+PAPER_LOAD = {  # {model: {state: (max, avg)}}
+    "B": {"i": (15.8, 8.0), "iii": (22.5, 10.1)},
+    "D": {"i": (12.5, 7.8), "iii": (14.7, 8.0)},
+}
+
+
+@dataclass(frozen=True)
+class Setting:
+    """How long to train and how many trials to run: one row of ``SETTINGS``."""
+
+    epochs: int
+    """Training epochs."""
+    window: int | None
+    """Training window in ticks (``TrainConfig.window``; None: whole sequences)."""
+    lr: float
+    """Adam's learning rate."""
+    trials: int
+    """Evaluation trials per bag state (the paper: 30)."""
+    max_ticks: int | None = None
+    """Cut trials at this many ticks (None: the full 10 s)."""
+
+
+SETTINGS = {
+    # what `reproduce` runs: the shipped model D's training (docs/results.md), 30 trials per state
+    "paper": Setting(epochs=300, window=50, lr=1e-2, trials=30),
+    # for a class: about 4 minutes of training on a 2-core laptop, 10 trials per state
+    "class": Setting(epochs=40, window=50, lr=1e-2, trials=10),
+    # for tests and ZIPDPL_FAST: seconds; the numbers mean nothing
+    "fast": Setting(epochs=1, window=50, lr=1e-2, trials=1, max_ticks=20),
+}
+
+
+def resolve(cfg) -> tuple[str, dict]:
+    """A variant given as "A".."E" or a ``ModelConfig`` -> (nearest named variant, overrides).
+
+    The nearest variant is the one with the fewest differing fields (ties go to D, then A-E), so
+    ``ModelConfig(num_points=8)`` is D with ``{"num_points": 8}``.
+    """
+    if isinstance(cfg, str):
+        get_variant(cfg)  # checks the name
+        return cfg, {}
+    if not isinstance(cfg, ModelConfig):
+        raise ValueError(f"cfg: expected a variant name 'A'..'E' or a ModelConfig, got {cfg!r}")
+    best = None
+    for name in ["D", *sorted(set(VARIANTS) - {"D"})]:
+        base = VARIANTS[name]
+        diff = {
+            f.name: getattr(cfg, f.name)
+            for f in fields(cfg)
+            if getattr(cfg, f.name) != getattr(base, f.name)
+        }
+        if best is None or len(diff) < len(best[1]):
+            best = (name, diff)
+    return best
+
+
+def variant_name(cfg) -> str:
+    """ "D", or "D+num_points=8" for a changed variant."""
+    variant, overrides = resolve(cfg)
+    return variant + "".join(f"+{k}={v}" for k, v in sorted(overrides.items()))
+
+
+def experiment(
+    cfg="D",
+    *,
+    setting: str | None = None,
+    epochs: int | None = None,
+    trials: int | None = None,
+    window="setting",
+    seed: int = 0,
+    eval_seed: int | None = None,
+    data: str = "data/demos",
+    out: str | None = None,
+    workers: int = 1,
+    progress_bar: bool = True,
+    **train_fields,
+) -> dict:
+    """Train variant ``cfg`` and evaluate it; returns one row for Tables I and II.
+
+    ``setting``: "class" (the default; ``SETTINGS``), "paper" or "fast" (the default under
+    ZIPDPL_FAST); ``epochs``, ``trials`` and ``window`` override it. ``seed`` seeds the training;
+    ``eval_seed`` the trials (default ``zipdpl.evaluate.DEFAULT_SEED``). The run goes to ``out``
+    (default ``out/experiments/<name>_s<seed>``): ``checkpoint.pt``, ``log.jsonl`` and
+    ``eval.json``; calling again with the same arguments reuses them. ``train_fields`` are other
+    ``TrainConfig`` fields (e.g. ``lr=3e-3``).
+
+    The row: ``name``, ``variant``, ``overrides``, ``seed``, ``epochs``, ``trials_per_state``,
+    ``success`` {state: rate in [0, 1], "all": ...}, ``successes`` {state: count}, ``load``
+    {state: (max, avg) or None}, ``mean_progress``, ``dropped``, ``train_s``, ``eval_s``, ``run``.
+    """
+    from zipdpl.evaluate import DEFAULT_SEED, evaluate
+    from zipdpl.train import CHECKPOINT, TrainConfig, load_checkpoint, read_log, train
+
+    setting = setting or zipdpl.pick("class", "fast")
+    if setting not in SETTINGS:
+        raise ValueError(f"setting: expected one of {sorted(SETTINGS)}, got {setting!r}")
+    s = SETTINGS[setting]
+    epochs = s.epochs if epochs is None else epochs
+    trials = s.trials if trials is None else trials
+    window = s.window if window == "setting" else window
+    train_fields.setdefault("lr", s.lr)
+    eval_seed = DEFAULT_SEED if eval_seed is None else eval_seed
+    variant, overrides = resolve(cfg)
+    name = variant_name(cfg)
+    run = Path(out or f"out/experiments/{name}_s{seed}")
+    tc = TrainConfig(
+        variant=variant,
+        overrides=overrides,
+        data=str(data),
+        out=str(run),
+        epochs=epochs,
+        seed=seed,
+        val_demos=0,
+        window=window,
+        **train_fields,
+    )
+    _, ckpt_path = train(tc, resume=True, progress_bar=progress_bar)
+    log = read_log(run / "log.jsonl")
+    train_s = log[-1]["time"] if log else None
+
+    eval_path = run / "eval.json"
+    want = {
+        "epoch": load_checkpoint(ckpt_path)["epoch"],
+        "trials_per_state": trials,
+        "seeds": [eval_seed, eval_seed + trials - 1],
+        "max_ticks": s.max_ticks,
+    }
+    res = None
+    if eval_path.exists():
+        res = json.loads(eval_path.read_text())
+        if any(res.get(k) != v for k, v in want.items()):
+            res = None  # another checkpoint or protocol: evaluate again
+    if res is None:
+        res = evaluate(
+            run / CHECKPOINT,
+            trials=trials,
+            seed=eval_seed,
+            workers=workers,
+            max_ticks=s.max_ticks,
+            progress_bar=progress_bar,
+        )
+        write_text(eval_path, json.dumps(res, indent=1))
+    return row_from_results(res, name=name, seed=seed, train_s=train_s, run=str(run))
+
+
+def row_from_results(res: dict, name: str, seed: int, train_s=None, run=None) -> dict:
+    """One table row from ``zipdpl.evaluate``'s results."""
+    variant, _, rest = name.partition("+")
+    st = res["states"]
+    return {
+        "name": name,
+        "variant": variant,
+        "overrides": rest,
+        "seed": seed,
+        "epochs": res["epoch"],
+        "trials_per_state": res["trials_per_state"],
+        "success": {
+            **{k: b["success_rate"] for k, b in st.items()},
+            "all": res["overall"]["success_rate"],
+        },
+        "successes": {
+            **{k: b["successes"] for k, b in st.items()},
+            "all": res["overall"]["successes"],
+        },
+        "load": {
+            k: None if b["load_max"] is None else (b["load_max"], b["load_mean"])
+            for k, b in st.items()
+        },
+        "mean_progress": res["overall"]["mean_progress"],
+        "dropped": res["overall"]["dropped"],
+        "train_s": train_s,
+        "eval_s": res.get("wall_s"),
+        "run": run,
+    }
+
+
+def format_row(row: dict) -> str:
+    """A row as one line of a Markdown Table I, with the paper's figure where there is one."""
+    paper = PAPER_SUCCESS.get(row["name"])
+    cells = []
+    for k in [*BAG_STATES, "all"]:
+        c = f"{100 * row['success'][k]:.1f} %"
+        if paper:
+            c += f" (paper {paper[k]:.1f} %)"
+        cells.append(c)
+    return f"| {row['name']} (seed {row['seed']}) | " + " | ".join(cells) + " |"

@@ -1,0 +1,286 @@
+"""The paper's ablation in simulation: train models A-E, evaluate them, write Tables I and II.
+
+Paper, Sec. IV-D: the five models differ only in SMT, tactility and the tactile encoder (A base;
+B + SMT; C + tactility through a CNN; D + both; E + both with a fully connected tactile encoder).
+All are trained on the same 36 demonstrations with the same settings and tried 30 times per
+initial bag state.
+
+    python -m zipdpl reproduce                      # A-E x seeds 0, 1, 2: hours on a 2-core CPU
+    python -m zipdpl reproduce --seeds 0            # one training seed per model
+    python -m zipdpl reproduce --tables-only        # the tables again from the committed results
+
+Each (model, seed) is one ``zipdpl.experiment.experiment`` in ``out/reproduce/<model>_s<seed>``.
+It resumes: a finished training is not repeated and a finished evaluation is reused, so an
+interrupted reproduction continues where it stopped. Seeds run in the outer loop, so one
+complete seed of A-E comes first. Each finished run's row goes to
+``data/sample/ablation/<model>_s<seed>.json`` (committed, small), the first seed's checkpoint to
+``data/sample/checkpoints/<model>.pt`` (released), and the tables from all rows there into
+docs/results.md between the markers below, with a bar chart in docs/images/ablation.png.
+"""
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import zipdpl
+from zipdpl.atomic import write_text
+from zipdpl.experiment import PAPER_LOAD, PAPER_SUCCESS, SETTINGS, experiment
+from zipdpl.sim.bag_states import BAG_STATES
+
+BEGIN = "<!-- reproduce: begin (written by python -m zipdpl reproduce; edits here are lost) -->"
+END = "<!-- reproduce: end -->"
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_ROWS = ROOT / "data" / "sample" / "ablation"
+DEFAULT_CHECKPOINTS = ROOT / "data" / "sample" / "checkpoints"
+DEFAULT_DOC = ROOT / "docs" / "results.md"
+DEFAULT_CHART = ROOT / "docs" / "images" / "ablation.png"
+MODELS = "ABCDE"
+
+
+def reproduce(
+    models: str = MODELS,
+    seeds=(0, 1, 2),
+    setting: str | None = None,
+    workers: int = 2,
+    data: str = "data/demos",
+    out: str = "out/reproduce",
+    rows_dir=DEFAULT_ROWS,
+    checkpoints_dir=DEFAULT_CHECKPOINTS,
+    doc=DEFAULT_DOC,
+    chart=DEFAULT_CHART,
+    progress_bar: bool = True,
+    overrides: dict | None = None,
+    **experiment_kw,
+) -> list[dict]:
+    """Train and evaluate every model of ``models`` for every seed (resuming), then write the
+    tables; returns the rows. ``rows_dir``, ``checkpoints_dir``, ``doc``, ``chart``: where the
+    results go (None: not written). ``overrides``: ModelConfig fields changed in every model
+    (e.g. smaller sizes for a test). ``experiment_kw`` go to ``experiment`` (e.g. ``epochs``)."""
+    from zipdpl.model import get_variant
+    from zipdpl.train import CHECKPOINT, release_checkpoint
+
+    for m in models:
+        if m not in PAPER_SUCCESS:
+            raise ValueError(f"models: expected letters among {MODELS}, got {m!r}")
+    setting = setting or zipdpl.pick("paper", "fast")
+    t0 = time.time()
+    if not sorted(Path(data).glob("*.npz")):
+        from zipdpl.sim.collect import collect
+
+        print(f"no demos in {data}: collecting the paper's 36 (python -m zipdpl collect)")
+        collect(36, Path(data), seed=0, progress_bar=progress_bar)
+    rows = []
+    for seed in seeds:
+        for m in models:
+            print(f"== model {m}, training seed {seed} ==", flush=True)
+            run = Path(out) / f"{m}_s{seed}"
+            row = experiment(
+                get_variant(m, **overrides) if overrides else m,
+                setting=setting,
+                seed=seed,
+                data=data,
+                out=str(run),
+                workers=workers,
+                progress_bar=progress_bar,
+                **experiment_kw,
+            )
+            row["setting"] = setting
+            rows.append(row)
+            if rows_dir is not None:
+                write_text(Path(rows_dir) / f"{m}_s{seed}.json", json.dumps(row, indent=1) + "\n")
+            if checkpoints_dir is not None and seed == seeds[0]:
+                release_checkpoint(run / CHECKPOINT, Path(checkpoints_dir) / f"{m}.pt")
+    wall = time.time() - t0
+    print(f"reproduction: {len(rows)} runs in {wall:.0f} s (this call; finished runs reused)")
+    if doc is not None or chart is not None:
+        all_rows = load_rows(rows_dir) if rows_dir is not None else rows
+        write_tables(all_rows, doc, chart)
+    return rows
+
+
+def load_rows(rows_dir=DEFAULT_ROWS) -> list[dict]:
+    """The committed rows (one JSON per model and seed), sorted by model, then seed."""
+    files = sorted(Path(rows_dir).glob("*_s*.json"))
+    if not files:
+        raise ValueError(f"{rows_dir}: no result rows (<model>_s<seed>.json); run reproduce")
+    rows = [json.loads(f.read_text()) for f in files]
+    return sorted(rows, key=lambda r: (r["name"], r["seed"]))
+
+
+# ---- the tables and the chart ------------------------------------------------------------------
+
+
+def aggregate(rows: list[dict]) -> dict:
+    """{model: {"seeds", "success": {state: (mean, std) over seeds}, "load": {state: (max, avg)}
+    averaged over the seeds that had successes, "trials"}}."""
+    out = {}
+    for name in sorted({r["name"] for r in rows}):
+        rs = [r for r in rows if r["name"] == name]
+        succ = {
+            k: (
+                float(np.mean([r["success"][k] for r in rs])),
+                float(np.std([r["success"][k] for r in rs])),
+            )
+            for k in [*BAG_STATES, "all"]
+        }
+        load = {}
+        for k in BAG_STATES:
+            have = [r["load"][k] for r in rs if r["load"].get(k) is not None]
+            load[k] = tuple(float(np.mean([h[i] for h in have])) for i in (0, 1)) if have else None
+        out[name] = {
+            "seeds": [r["seed"] for r in rs],
+            "success": succ,
+            "load": load,
+            "trials": rs[0]["trials_per_state"],
+            "epochs": sorted({r["epochs"] for r in rs}),
+        }
+    return out
+
+
+def tables_markdown(rows: list[dict]) -> str:
+    """Tables I and II as Markdown: simulated (mean +- std over training seeds) beside the paper."""
+    agg = aggregate(rows)
+    states = list(BAG_STATES)
+
+    def pct(mean_std, n_seeds):
+        m, s = mean_std
+        return f"{100 * m:.1f} %" + (f" ± {100 * s:.1f}" if n_seeds > 1 else "")
+
+    lines = [
+        "**Table I: success rate per initial bag state** (simulation: mean ± std over training "
+        "seeds; the paper's real-robot figure in brackets)",
+        "",
+        "| Model | seeds | " + " | ".join(f"({s})" for s in states) + " | All |",
+        "|---" * (len(states) + 3) + "|",
+    ]
+    for name, a in agg.items():
+        paper = PAPER_SUCCESS.get(name)
+        cells = []
+        for k in [*states, "all"]:
+            c = pct(a["success"][k], len(a["seeds"]))
+            if paper:
+                c += f" [{paper[k]:.1f} %]"
+            cells.append(c)
+        seeds = ", ".join(map(str, a["seeds"]))
+        lines.append(f"| {name} | {seeds} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "Counts per run (successes of trials per state):",
+        "",
+        "| Model | seed | " + " | ".join(f"({s})" for s in states) + " | mean progress | dropped |",
+        "|---" * (len(states) + 4) + "|",
+    ]
+    for r in rows:
+        n = r["trials_per_state"]
+        lines.append(
+            f"| {r['name']} | {r['seed']} | "
+            + " | ".join(f"{r['successes'][k]}/{n}" for k in states)
+            + f" | {r['mean_progress']:.2f} | {r['dropped']} |"
+        )
+
+    def load(v):
+        return "-" if v is None else f"{v[0]:.1f} / {v[1]:.1f}"
+
+    lines += [
+        "",
+        "**Table II: fingertip load over successful trials, max / avg in N** (the mean over "
+        "successful trials of each trial's largest and average load; '-': no success; the "
+        "paper's in brackets)",
+        "",
+        "| Model | (i) | (iii) |",
+        "|---|---|---|",
+    ]
+    for name in ("B", "D"):
+        if name not in agg:
+            continue
+        a, p = agg[name], PAPER_LOAD[name]
+        lines.append(
+            f"| {name} | "
+            + " | ".join(f"{load(a['load'][k])} [{p[k][0]} / {p[k][1]}]" for k in ("i", "iii"))
+            + " |"
+        )
+    epochs = sorted({e for a in agg.values() for e in a["epochs"]})
+    trials = sorted({a["trials"] for a in agg.values()})
+    lines += [
+        "",
+        f"Trained {', '.join(map(str, epochs))} epochs; {', '.join(map(str, trials))} trials per "
+        "bag state. From `data/sample/ablation/*.json`; rebuild with "
+        "`python -m zipdpl reproduce --tables-only`.",
+    ]
+    return "\n".join(lines)
+
+
+def plot_chart(rows: list[dict], path=None, ax=None):
+    """Bar chart: overall success per model, simulated (mean, std over seeds) beside the paper."""
+    from matplotlib.figure import Figure
+
+    agg = aggregate(rows)
+    names = list(agg)
+    fig = None
+    if ax is None:
+        fig = Figure(figsize=(6.4, 3.2), dpi=110)
+        ax = fig.add_subplot()
+    x = np.arange(len(names))
+    sim = [100 * agg[n]["success"]["all"][0] for n in names]
+    err = [100 * agg[n]["success"]["all"][1] for n in names]
+    paper = [PAPER_SUCCESS.get(n, {}).get("all", np.nan) for n in names]
+    ax.bar(x - 0.2, paper, 0.4, label="paper (real robot)", color="0.7")
+    ax.bar(x + 0.2, sim, 0.4, yerr=err, capsize=3, label="simulation (this repository)")
+    ax.set_xticks(x, names)
+    ax.set_ylabel("success, all bag states (%)")
+    ax.set_ylim(0, 100)
+    ax.legend(loc="upper left", fontsize=8)
+    if path is not None and fig is not None:
+        from zipdpl.atomic import atomic_path
+
+        fig.tight_layout()
+        with atomic_path(path, ".png") as tmp:
+            fig.savefig(tmp, format="png")
+    return ax
+
+
+def write_tables(rows: list[dict], doc=DEFAULT_DOC, chart=DEFAULT_CHART):
+    """Write the tables into ``doc`` between BEGIN and END (appended as a new section if the
+    markers are missing) and the chart to ``chart``."""
+    if chart is not None:
+        plot_chart(rows, chart)
+    if doc is None:
+        return
+    doc = Path(doc)
+    text = doc.read_text() if doc.exists() else "# Results\n"
+    block = f"{BEGIN}\n{tables_markdown(rows)}\n{END}"
+    if BEGIN in text and END in text:
+        head, rest = text.split(BEGIN, 1)
+        _, tail = rest.split(END, 1)
+        text = head + block + tail
+    else:
+        text = text.rstrip("\n") + "\n\n## The ablation: models A-E\n\n" + block + "\n"
+    write_text(doc, text)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(
+        prog="python -m zipdpl reproduce", description=__doc__.split("\n")[0]
+    )
+    p.add_argument("--models", default=MODELS, help="which of A-E (default ABCDE)")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="training seeds")
+    p.add_argument("--setting", choices=sorted(SETTINGS), default=None, help="default: paper")
+    p.add_argument("--workers", type=int, default=2, help="evaluation processes")
+    p.add_argument("--data", default="data/demos")
+    p.add_argument("--out", default="out/reproduce")
+    p.add_argument("--tables-only", action="store_true", help="rewrite the tables from the rows")
+    a = p.parse_args(argv)
+    if a.tables_only:
+        write_tables(load_rows())
+        print(tables_markdown(load_rows()))
+        return 0
+    try:
+        reproduce(a.models, a.seeds, a.setting, a.workers, a.data, a.out)
+    except ValueError as e:
+        print(f"reproduce: {e}", file=sys.stderr)
+        return 2
+    return 0
