@@ -25,6 +25,7 @@ def test_shipped_checkpoint_loads_as_model_d():
 def test_shipped_evaluation_is_consistent(name):
     res = json.loads((CK / name).read_text())
     assert res["trials_per_state"] == 30 and res["seeds"] == [1000, 1029]
+    assert res["epoch"] == load_checkpoint(CK / "D.pt")["epoch"]  # made from this checkpoint
     assert not set(range(1000, 1030)) & set(load_checkpoint(CK / "D.pt")["demo_seeds"])
     again = summarise(res["rows"])
     for state, block in again["states"].items():

@@ -56,8 +56,10 @@ class Setting:
 
 SETTINGS = {
     # what `reproduce` runs: the shipped model D's training (docs/results.md), 30 trials per state
-    "paper": Setting(epochs=300, window=50, lr=1e-2, trials=30),
-    # for a class: about 4 minutes of training on a 2-core laptop, 10 trials per state
+    "paper": Setting(epochs=300, window=None, lr=1e-3, trials=30),
+    # for a class: about 4 minutes of training on a 2-core laptop, 10 trials per state. Windows
+    # and a larger lr fit the demos fastest per minute (docs/training.md), which is what a class
+    # needs; they do not make a better controller (docs/results.md)
     "class": Setting(epochs=40, window=50, lr=1e-2, trials=10),
     # for tests and ZIPDPL_FAST: seconds; the numbers mean nothing
     "fast": Setting(epochs=1, window=50, lr=1e-2, trials=1, max_ticks=20),

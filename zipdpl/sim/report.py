@@ -13,6 +13,10 @@ docs/simulation.md.
 3. Feedback is needed: one successful state-(i) expert demonstration, replayed open loop (the same
    joint targets tick by tick), in fresh seeds of each state; and the naive straight pull
    (expert.StraightPull) in each state.
+4. How precise the commands must be (``--noise STD ...``, only this study): the expert with
+   Gaussian noise of std STD rad added to each of its seven arm joint targets, drawn afresh each
+   tick. A learnt policy's errors are not independent from tick to tick, so this is a yardstick,
+   not a prediction (docs/results.md).
 The tests (tests/sim/test_requirements.py) check the same quantities at a few seeds.
 """
 
@@ -104,6 +108,35 @@ def replay(env, actions, bag_state: str, seeds) -> list[dict]:
     return [run_episode(env, Replay(env, actions), s, bag_state) for s in seeds]
 
 
+class NoisyCommands:
+    """``policy``'s arm joint targets plus Gaussian noise of ``std`` rad, drawn afresh each tick
+    from a generator seeded with ``seed``; the gripper target is left as it is."""
+
+    def __init__(self, policy, std: float, seed: int):
+        self.policy, self.std = policy, float(std)
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self):
+        if hasattr(self.policy, "reset"):
+            self.policy.reset()
+
+    def act(self, obs):
+        a = np.array(self.policy.act(obs), dtype=np.float64)
+        a[:7] += self.rng.normal(0.0, self.std, 7)
+        return a
+
+
+def noise_tolerance(env, stds, bag_state: str, seeds) -> dict:
+    """{std: the trials' summaries} for the expert with noisy arm targets (see the docstring)."""
+    return {
+        std: [
+            run_episode(env, NoisyCommands(ScriptedExpert(env), std, s), s, bag_state)
+            for s in seeds
+        ]
+        for std in stds
+    }
+
+
 def _line(name, rs):
     ok = sum(r["success"] for r in rs)
     return (
@@ -119,10 +152,27 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m zipdpl.sim.report", description=__doc__.split("\n")[0]
     )
     p.add_argument("--seeds", type=int, default=30, help="seeds per bag state (0 .. n-1)")
+    p.add_argument(
+        "--noise",
+        type=float,
+        nargs="+",
+        metavar="STD",
+        help="only the command-noise study: the expert with noise of these stds (rad)",
+    )
     a = p.parse_args(argv)
     seeds = range(a.seeds)
     env = UnzipEnv()
     t = time.time()
+    if a.noise:
+        print(f"seeds 0..{a.seeds - 1} per bag state; noise on the 7 arm targets, each tick\n")
+        print("| noise std, bag state | success | mean progress | dropped | load max / mean (N) |")
+        print("|---|---|---|---|---|")
+        for st in ("i", "ii", "iii"):
+            for std, rs in noise_tolerance(env, a.noise, st, seeds).items():
+                print(_line(f"{1000 * std:g} mrad, ({st})", rs), flush=True)
+        print(f"\n{time.time() - t:.0f} s")
+        env.close()
+        return 0
     print(f"seeds 0..{a.seeds - 1} per bag state\n")
     print("| policy, bag state | success | mean progress | dropped | load max / mean (N) |")
     print("|---|---|---|---|---|")
