@@ -115,9 +115,11 @@ def test_reproduce_resumes_and_writes_the_tables(demos, tmp_path):
     assert (tmp_path / "chart.png").stat().st_size > 1000
     assert len(load_rows(tmp_path / "rows")) == 4
     stamp = (tmp_path / "runs" / "D_s1" / "checkpoint.pt").stat().st_mtime_ns
+    kept = (tmp_path / "ckpt" / "D.pt").stat().st_mtime_ns  # a released checkpoint is not replaced
     again = reproduce("AD", seeds=(0, 1), progress_bar=False, **kw, **dirs)
     assert again == rows  # finished runs reused
     assert (tmp_path / "runs" / "D_s1" / "checkpoint.pt").stat().st_mtime_ns == stamp
+    assert (tmp_path / "ckpt" / "D.pt").stat().st_mtime_ns == kept
     with pytest.raises(ValueError, match="letters among ABCDE"):
         reproduce("AX", **kw, **dirs)
 

@@ -14,7 +14,8 @@ It resumes: a finished training is not repeated and a finished evaluation is reu
 interrupted reproduction continues where it stopped. Seeds run in the outer loop, so one
 complete seed of A-E comes first. Each finished run's row goes to
 ``data/sample/ablation/<model>_s<seed>.json`` (committed, small), the first seed's checkpoint to
-``data/sample/checkpoints/<model>.pt`` (released), and the tables from all rows there into
+``data/sample/checkpoints/<model>.pt`` (released; a file already there, such as the shipped D, is
+kept), and the tables from all rows there into
 docs/results.md between the markers below, with a bar chart in docs/images/ablation.png.
 """
 
@@ -93,7 +94,11 @@ def reproduce(
             if rows_dir is not None:
                 write_text(Path(rows_dir) / f"{m}_s{seed}.json", json.dumps(row, indent=1) + "\n")
             if checkpoints_dir is not None and seed == seeds[0]:
-                release_checkpoint(run / CHECKPOINT, Path(checkpoints_dir) / f"{m}.pt")
+                dst = Path(checkpoints_dir) / f"{m}.pt"
+                if dst.exists():  # e.g. the shipped D and its committed evaluation: kept
+                    print(f"kept {dst} (delete it to replace it with this run's)")
+                else:
+                    release_checkpoint(run / CHECKPOINT, dst)
     wall = time.time() - t0
     print(f"reproduction: {len(rows)} runs in {wall:.0f} s (this call; finished runs reused)")
     if doc is not None or chart is not None:
