@@ -17,6 +17,7 @@ def test_a_variant_is_the_nearest_named_model_plus_its_changes():
     assert resolve(VARIANTS["B"]) == ("B", {})
     assert resolve(get_variant("A", hidden=50)) == ("A", {"hidden": 50})
     assert resolve("E") == ("E", {})
+    assert get_variant("B", hidden=8).differences(VARIANTS["B"]) == {"hidden": 8}
     assert variant_name(get_variant("C", num_points=2, hidden=8)) == "C+hidden=8+num_points=2"
     with pytest.raises(ValueError, match="variant"):
         resolve("F")

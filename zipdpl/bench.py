@@ -32,6 +32,7 @@ import time
 
 import torch
 
+from zipdpl.atomic import write_text
 from zipdpl.losses import combined_loss
 from zipdpl.model import VARIANTS, DeepPredictiveModel, ModelOutput, count_parameters
 from zipdpl.perf import keep_freed_memory
@@ -276,17 +277,19 @@ def main(argv=None) -> int:
         return sim_bench.main(rest)
     if rest:
         parser.error(f"unrecognized arguments: {' '.join(rest)}")
-    if args.what in ("policy", "eval"):
-        if args.what == "policy":
-            r = bench_policy(args.checkpoint)
-            print_policy_report(r)
-        else:
-            r = bench_eval(args.checkpoint, args.trials)
-            print_eval_report(r)
-        if args.json:
-            with open(args.json, "w") as f:
-                json.dump(r, f, indent=2)
-        return 0
+    if args.what == "policy":
+        r = bench_policy(args.checkpoint)
+        print_policy_report(r)
+    elif args.what == "eval":
+        r = bench_eval(args.checkpoint, args.trials)
+        print_eval_report(r)
+    else:
+        r = _bench_model(args)
+    _write_json(args.json, r)
+    return 0
+
+
+def _bench_model(args) -> dict:
     r = bench_model(
         args.variant,
         repeats=args.repeats,
@@ -295,10 +298,12 @@ def main(argv=None) -> int:
         batch=args.batch,
     )
     print_model_report(r)
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(r, f, indent=2)
-    return 0
+    return r
+
+
+def _write_json(path, figures) -> None:
+    if path:
+        write_text(path, json.dumps(figures, indent=2))
 
 
 def _bench_all(args, parser) -> int:
@@ -309,15 +314,7 @@ def _bench_all(args, parser) -> int:
     r = sim_bench.bench(3)
     sim_bench.print_report(r, 3)
     figures["sim"] = r
-    r = bench_model(
-        args.variant,
-        repeats=args.repeats,
-        sequences=args.sequences,
-        steps=args.steps,
-        batch=args.batch,
-    )
-    print_model_report(r)
-    figures["model"] = r
+    figures["model"] = _bench_model(args)
     r = bench_policy(args.checkpoint)
     print_policy_report(r)
     figures["policy"] = r
@@ -336,7 +333,5 @@ def _bench_all(args, parser) -> int:
             f"{r['total_s'] / 3600:.2f} h = training {r['train_s'] / 3600:.2f} h + "
             f"evaluation {r['eval_s'] / 3600:.2f} h"
         )
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(figures, f, indent=2)
+    _write_json(args.json, figures)
     return 0

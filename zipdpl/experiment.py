@@ -16,13 +16,12 @@ seeds and writes the tables (``zipdpl.reproduce``).
 """
 
 import json
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 import zipdpl
 from zipdpl.atomic import write_text
 from zipdpl.model import VARIANTS, ModelConfig, get_variant
-from zipdpl.sim.bag_states import BAG_STATES
 
 # The paper's Table I (success rate, %) and Table II (fingertip load, N), as printed.
 PAPER_SUCCESS = {
@@ -79,12 +78,7 @@ def resolve(cfg) -> tuple[str, dict]:
         raise ValueError(f"cfg: expected a variant name 'A'..'E' or a ModelConfig, got {cfg!r}")
     best = None
     for name in ["D", *sorted(set(VARIANTS) - {"D"})]:
-        base = VARIANTS[name]
-        diff = {
-            f.name: getattr(cfg, f.name)
-            for f in fields(cfg)
-            if getattr(cfg, f.name) != getattr(base, f.name)
-        }
+        diff = cfg.differences(VARIANTS[name])
         if best is None or len(diff) < len(best[1]):
             best = (name, diff)
     return best
@@ -208,15 +202,3 @@ def row_from_results(res: dict, name: str, seed: int, train_s=None, run=None) ->
         "eval_s": res.get("wall_s"),
         "run": run,
     }
-
-
-def format_row(row: dict) -> str:
-    """A row as one line of a Markdown Table I, with the paper's figure where there is one."""
-    paper = PAPER_SUCCESS.get(row["name"])
-    cells = []
-    for k in [*BAG_STATES, "all"]:
-        c = f"{100 * row['success'][k]:.1f} %"
-        if paper:
-            c += f" (paper {paper[k]:.1f} %)"
-        cells.append(c)
-    return f"| {row['name']} (seed {row['seed']}) | " + " | ".join(cells) + " |"

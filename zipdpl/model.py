@@ -86,9 +86,10 @@ class ModelConfig:
                 f"tactile_encoder: expected 'cnn' or 'fc', got {self.tactile_encoder!r}"
             )
 
-    def differences(self) -> dict:
-        """The fields that differ from the defaults (model D), for printing a variant."""
-        base = ModelConfig()
+    def differences(self, base: "ModelConfig | None" = None) -> dict:
+        """The fields that differ from ``base`` (default: the defaults, model D), for printing a
+        variant."""
+        base = ModelConfig() if base is None else base
         return {
             f.name: getattr(self, f.name)
             for f in fields(self)

@@ -279,12 +279,13 @@ def main(argv=None) -> int:
     p.add_argument("--out", default="out/reproduce")
     p.add_argument("--tables-only", action="store_true", help="rewrite the tables from the rows")
     a = p.parse_args(argv)
-    if a.tables_only:
-        write_tables(load_rows())
-        print(tables_markdown(load_rows()))
-        return 0
     try:
-        reproduce(a.models, a.seeds, a.setting, a.workers, a.data, a.out)
+        if a.tables_only:
+            rows = load_rows()
+            write_tables(rows)
+            print(tables_markdown(rows))
+        else:
+            reproduce(a.models, a.seeds, a.setting, a.workers, a.data, a.out)
     except ValueError as e:
         print(f"reproduce: {e}", file=sys.stderr)
         return 2

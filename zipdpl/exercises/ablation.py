@@ -33,7 +33,7 @@ def _check_standard_error(fn):
             raise CheckFailed(f"expected a pair (rate, se), got {out!r}")
         rate, se = (float(x) for x in out)
         want_rate, want_se = _se(k, n)
-        if abs(rate - 100 * want_rate) < 1e-6 and want_rate not in (0.0,):
+        if want_rate > 0 and abs(rate - 100 * want_rate) < 1e-6:
             raise CheckFailed(f"({k}, {n}): the rate is in percent ({rate}); give a fraction")
         if abs(rate - want_rate) > 1e-9:
             raise CheckFailed(f"({k}, {n}): rate {rate}, expected {want_rate}")
