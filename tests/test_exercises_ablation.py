@@ -33,10 +33,17 @@ def test_stub_is_not_done_yet(capsys):
 def test_variant(capsys):
     cfg = solutions.my_variant()
     assert check_variant(cfg)
+    assert check_variant(solutions.my_variant)  # the function itself, as the notebook passes it
     assert check_variant(cfg, {"name": "D+num_points=8", "success": {"i": 0.5, "all": 0.2}})
     assert not check_variant(VARIANTS["B"])
     assert not check_variant("D")
     assert not check_variant(cfg, {"name": "D", "success": {"i": 0.5}})
     assert not check_variant(cfg, {"name": "D+num_points=8", "success": {"i": 50.0}})
+
+    def stub():
+        raise NotImplementedError
+
+    assert not check_variant(stub)
     out = capsys.readouterr().out
+    assert "not done yet" in out
     assert "model B itself" in out and "not for your variant" in out

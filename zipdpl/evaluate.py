@@ -45,16 +45,23 @@ def _trial(env, policy, seed, state, max_ticks):
 _worker = {}
 
 
-def _init_worker(checkpoint, command_offset, max_ticks, warmup_ticks):
+def _init_worker(checkpoint, command_offset, max_ticks, warmup_ticks, smoothing=0.0):
     import torch
 
     torch.set_num_threads(1)
+    from zipdpl.perf import flush_denormals
     from zipdpl.policy import Policy
+
+    flush_denormals()  # plumbing (zipdpl/perf.py)
     from zipdpl.sim import UnzipEnv
 
     _worker["env"] = UnzipEnv()
     _worker["policy"] = Policy.from_checkpoint(
-        checkpoint, command_offset=command_offset, keep_history=False, warmup_ticks=warmup_ticks
+        checkpoint,
+        command_offset=command_offset,
+        keep_history=False,
+        warmup_ticks=warmup_ticks,
+        smoothing=smoothing,
     )
     _worker["max_ticks"] = max_ticks
 
@@ -74,6 +81,7 @@ def evaluate(
     command_offset: bool = True,
     progress_bar: bool = True,
     warmup_ticks: int | None = None,
+    smoothing: float = 0.0,
 ) -> dict:
     """Run ``trials`` closed-loop trials per bag state; returns the results (``summarise``)."""
     from zipdpl.policy import WARMUP_TICKS
@@ -104,7 +112,9 @@ def evaluate(
         import torch
 
         threads = torch.get_num_threads()
-        _init_worker(checkpoint, command_offset, max_ticks, warmup_ticks)  # one thread, as workers
+        _init_worker(
+            checkpoint, command_offset, max_ticks, warmup_ticks, smoothing
+        )  # 1 thread, as workers
         try:
             for job in jobs:
                 rows.append(_run_job(job))
@@ -118,7 +128,7 @@ def evaluate(
         with ctx.Pool(
             workers,
             initializer=_init_worker,
-            initargs=(str(checkpoint), command_offset, max_ticks, warmup_ticks),
+            initargs=(str(checkpoint), command_offset, max_ticks, warmup_ticks, smoothing),
         ) as pool:
             for r in pool.imap_unordered(_run_job, jobs):
                 rows.append(r)
@@ -137,6 +147,7 @@ def evaluate(
             "max_ticks": max_ticks,
             "command_offset": command_offset,
             "warmup_ticks": warmup_ticks,
+            "smoothing": smoothing,
             "workers": workers,
             "wall_s": round(time.time() - t0, 1),
             "zipdpl_version": zipdpl.__version__,
@@ -207,6 +218,7 @@ def format_table(res: dict) -> str:
         f"{res.get('trials_per_state')} trials per state, seeds {seeds[0]}-{seeds[1]} in each "
         f"state; checkpoint {res.get('checkpoint')} (epoch {res.get('epoch')})"
         + f"; warm-up {res.get('warmup_ticks')} ticks"
+        + (f"; command smoothing {res['smoothing']}" if res.get("smoothing") else "")
         + (f"; trials cut at {res['max_ticks']} ticks" if res.get("max_ticks") else "")
         if seeds
         else ""
@@ -252,6 +264,9 @@ def main(argv: list[str] | None = None) -> int:
         "--warmup", type=int, default=None, help="ticks the robot holds still first (policy.py)"
     )
     p.add_argument(
+        "--smoothing", type=float, default=0.0, help="low-pass the arm's targets (policy.py)"
+    )
+    p.add_argument(
         "--no-command-offset", action="store_true", help="send the raw predictions (policy.py)"
     )
     a = p.parse_args(argv)
@@ -267,6 +282,7 @@ def main(argv: list[str] | None = None) -> int:
             max_ticks=max_ticks,
             command_offset=not a.no_command_offset,
             warmup_ticks=a.warmup,
+            smoothing=a.smoothing,
         )
     except ValueError as e:
         print(f"zipdpl evaluate: {e}", file=sys.stderr)

@@ -119,6 +119,7 @@ def experiment(
     {state: (max, avg) or None}, ``mean_progress``, ``dropped``, ``train_s``, ``eval_s``, ``run``.
     """
     from zipdpl.evaluate import DEFAULT_SEED, evaluate
+    from zipdpl.policy import WARMUP_TICKS
     from zipdpl.train import CHECKPOINT, TrainConfig, load_checkpoint, read_log, train
 
     setting = setting or zipdpl.pick("class", "fast")
@@ -154,6 +155,7 @@ def experiment(
         "trials_per_state": trials,
         "seeds": [eval_seed, eval_seed + trials - 1],
         "max_ticks": s.max_ticks,
+        "warmup_ticks": WARMUP_TICKS,
     }
     res = None
     if eval_path.exists():

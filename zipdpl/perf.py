@@ -6,6 +6,14 @@ of ~180 MB each. glibc's malloc hands allocations that large straight to the ope
 per tensor back in, and zeroes them. On this project's 2-core machine that doubled the epoch time.
 ``keep_freed_memory()`` tells malloc to serve every allocation from its heap and keep what is freed,
 so the next batch reuses the same memory. It changes no result, only where memory comes from.
+
+``flush_denormals()`` (second, found in the fourth session): as training goes on, more and more
+intermediate values become *subnormal* floats (below 1.2e-38 in float32), e.g. the SMT's softmax
+over 1000 bins, far from the joint's value, and their gradients. x86 CPUs compute with subnormals
+many times slower than with normal floats, so the epochs grew from about 6 s to 11 s (model B, one
+thread) over the first 20 epochs. Flushing them to zero (``torch.set_flush_denormal``) took a
+forward and backward pass of model B at epoch 20 from 3.5-4.2 s to 2.2 s. It changes values only
+below 1.2e-38, far under anything the losses can resolve; results stay deterministic.
 """
 
 import ctypes
@@ -36,3 +44,13 @@ def keep_freed_memory() -> bool:
     ok = mallopt(_M_MMAP_MAX, 0) == 1 and mallopt(_M_TRIM_THRESHOLD, 2**31 - 1) == 1
     _done = ok
     return ok
+
+
+def flush_denormals() -> bool:
+    """Treat subnormal floats as zero on this CPU (see the module docstring); process-wide.
+
+    Returns True if the CPU supports it (x86 with SSE3), False otherwise (then nothing changes).
+    """
+    import torch
+
+    return bool(torch.set_flush_denormal(True))

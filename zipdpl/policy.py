@@ -34,6 +34,15 @@ sent. From a zero state the model's first predictions are its worst (the shipped
 puller. ``warmup_ticks=0`` sends every prediction from the first tick, as the paper describes.
 docs/results.md gives both and how 5 was chosen (on seeds 2000-2009, not the evaluation seeds).
 
+A third, off by default: **command smoothing**. ``Policy(..., smoothing=beta)`` sends, for the
+arm, a first-order low-pass of the predictions instead of each prediction itself:
+
+    target_t = beta * target_{t-1} + (1 - beta) * prediction_t        (arm joints; gripper as is)
+
+starting from the measured pose at the end of the warm-up. It damps tick-to-tick jitter at the
+cost of lag (a time constant of about 1 / (1 - beta) ticks). The paper sends the predictions as
+they are; docs/results.md gives what smoothing did on the selection seeds.
+
 Latency, observation in to action out: ``python -m zipdpl bench policy`` (target: <= 5 ms).
 """
 
@@ -60,6 +69,7 @@ class Policy:
         keep_history: bool = True,
         name: str = "",
         warmup_ticks: int = WARMUP_TICKS,
+        smoothing: float = 0.0,
     ):
         self.model = model.eval().cpu()
         self.bounds = bounds
@@ -70,6 +80,11 @@ class Policy:
         if isinstance(warmup_ticks, bool) or not isinstance(warmup_ticks, int) or warmup_ticks < 0:
             raise ValueError(f"warmup_ticks: expected an integer >= 0, got {warmup_ticks!r}")
         self.warmup_ticks = warmup_ticks
+        if isinstance(smoothing, bool) or not isinstance(smoothing, int | float):
+            raise ValueError(f"smoothing: expected a number in [0, 1), got {smoothing!r}")
+        if not 0.0 <= smoothing < 1.0:
+            raise ValueError(f"smoothing: expected a number in [0, 1), got {smoothing!r}")
+        self.smoothing = float(smoothing)
         self.reset()
 
     @classmethod
@@ -88,6 +103,7 @@ class Policy:
         """Start a new trial: zero LSTM state, empty history."""
         self.state = None
         self.tick = 0
+        self.last_target = None  # (8,) the previous tick's target (smoothing)
         self.history: list[dict] = []
 
     @torch.no_grad()
@@ -108,6 +124,13 @@ class Policy:
         action = target.numpy().astype(np.float32)
         if self.tick < self.warmup_ticks:  # plumbing: hold the pose while the state builds up
             action = np.append(np.asarray(obs["joints"], np.float32)[:7], 0.0).astype(np.float32)
+        elif self.smoothing > 0.0:  # plumbing: low-pass the arm's targets (off by default)
+            prev = self.last_target
+            if prev is None:  # the first command sent: smooth from the measured pose
+                prev = np.asarray(obs["joints"], np.float32)
+            beta = np.float32(self.smoothing)
+            action[:7] = beta * prev[:7] + (1 - beta) * action[:7]
+        self.last_target = action.copy()
         self.tick += 1
         if self.keep_history:
             self.history.append(

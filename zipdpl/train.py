@@ -43,7 +43,7 @@ from zipdpl.atomic import atomic_path, write_text
 from zipdpl.data import Bounds, DemoDataset, add_noise, find_demos, split_demos
 from zipdpl.losses import AlphaSchedule, combined_loss
 from zipdpl.model import DeepPredictiveModel, ModelConfig, get_variant
-from zipdpl.perf import keep_freed_memory
+from zipdpl.perf import flush_denormals, keep_freed_memory
 
 CHECKPOINT = "checkpoint.pt"
 LOG = "log.jsonl"
@@ -279,6 +279,7 @@ def train(tc: TrainConfig, resume: bool = False, progress_bar: bool = True, on_e
     if tc.threads is not None:
         torch.set_num_threads(tc.threads)
     keep_freed_memory()  # plumbing: reuse freed activations (zipdpl/perf.py)
+    flush_denormals()  # plumbing: subnormal floats as zero, twice as fast late in a run (perf.py)
 
     files = find_demos(tc.data)
     train_files, val_files = split_demos(files, tc.val_demos, tc.seed)

@@ -9,9 +9,10 @@ the binomial one, ``se = sqrt(rate * (1 - rate) / trials)``, with ``rate`` a fra
 The check computes it itself (written out here) for counts that catch the usual slips: a percent
 instead of a fraction, ``trials - 1`` in the denominator, a missing square root.
 
-``check_variant(my_variant(), row=None)``: a ``ModelConfig`` that is not one of the paper's five
-models A-E (a real variant), valid, and, when ``row`` is given, the row that
-``zipdpl.experiment.experiment`` returned for it (its name and rates in order).
+``check_variant(my_variant, row=None)``: ``my_variant`` a ``ModelConfig``, or a function of no
+arguments that returns one, that is not one of the paper's five models A-E (a real variant), and,
+when ``row`` is given, the row that ``zipdpl.experiment.experiment`` returned for it (its name and
+rates in order).
 """
 
 import math
@@ -55,6 +56,8 @@ def _check_variant(cfg, row):
     from zipdpl.experiment import variant_name
     from zipdpl.model import VARIANTS, ModelConfig
 
+    if callable(cfg) and not isinstance(cfg, ModelConfig):
+        cfg = cfg()  # the learner's function (a stub raises NotImplementedError: "not done yet")
     if not isinstance(cfg, ModelConfig):
         raise CheckFailed(f"expected a ModelConfig, got {type(cfg).__name__}")
     same = [name for name, v in VARIANTS.items() if v == cfg]
@@ -71,7 +74,8 @@ def _check_variant(cfg, row):
 
 
 def check_variant(cfg, row=None) -> bool:
-    """``cfg``: your ``ModelConfig``; ``row``: what ``experiment(cfg)`` returned (optional)."""
+    """``cfg``: your ``ModelConfig`` (or a function returning it); ``row``: what
+    ``experiment(cfg)`` returned (optional)."""
     return run_check(
         "a variant of your own, placed in the table", cfg, lambda c: _check_variant(c, row)
     )
