@@ -178,26 +178,23 @@ def test_warmup_holds_the_pose_then_sends_predictions(ckpts, env):
         Policy.from_checkpoint(ckpts["D"], warmup_ticks=-1)
 
 
-def test_smoothing_is_a_first_order_low_pass_of_the_arm_predictions(ckpts, env):
+def test_smoothing_low_passes_the_arm_steps(ckpts, env):
     beta = 0.75
     smooth = Policy.from_checkpoint(ckpts["D"], warmup_ticks=2, smoothing=beta)
     plain = Policy.from_checkpoint(ckpts["D"], warmup_ticks=2)
     obs, _ = env.reset(seed=1003, options={"bag_state": "i"})
     smooth.reset()
     plain.reset()
-    held = None
-    want = None
+    s = np.zeros(7)
     for t in range(6):
         a, p = smooth.act(obs), plain.act(obs)  # the same model, the same observations
+        q = obs["joints"].astype(np.float64)
         if t < 2:
             np.testing.assert_array_equal(a, p)  # the warm-up is not smoothed
-            held = a.astype(np.float64)
-        else:  # written out: y_t = beta y_{t-1} + (1 - beta) x_t, from the held pose
-            prev = held if want is None else want
-            want = beta * prev + (1 - beta) * p.astype(np.float64)
-            np.testing.assert_allclose(a[:7], want[:7], atol=1e-5)
+        else:  # written out: s_t = beta s_{t-1} + (1 - beta) (prediction - joints), from s = 0
+            s = beta * s + (1 - beta) * (p[:7] - q[:7])
+            np.testing.assert_allclose(a[:7], q[:7] + s, atol=1e-5)
             assert a[7] == p[7]  # the gripper's target is sent as predicted
-            want[7] = p[7]
         obs = dict(obs, joints=obs["joints"] + 0.01 * (-1) ** t)  # new observations
     for bad in (1.0, -0.1, True, "0.5"):
         with pytest.raises(ValueError, match="smoothing"):

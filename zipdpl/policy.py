@@ -34,16 +34,19 @@ sent. From a zero state the model's first predictions are its worst (the shipped
 puller. ``warmup_ticks=0`` sends every prediction from the first tick, as the paper describes.
 docs/results.md gives both and how 5 was chosen (on seeds 2000-2009, not the evaluation seeds).
 
-A third, off by default: **command smoothing**. ``Policy(..., smoothing=beta)`` sends, for the
-arm, a first-order low-pass of the predictions instead of each prediction itself:
+A third, off by default: **command smoothing**. ``Policy(..., smoothing=beta)`` low-passes the
+step that the model asks of each arm joint, the prediction minus the measured angle, and sends
+the measured angle plus that smoothed step:
 
-    target_t = beta * target_{t-1} + (1 - beta) * prediction_t        (arm joints; gripper as is)
+    d_t = prediction_t - joints_t
+    s_t = beta * s_{t-1} + (1 - beta) * d_t
+    target_t = joints_t + s_t
 
-starting from the measured pose at the end of the warm-up. It damps tick-to-tick jitter at the
-cost of lag (a time constant of about 1 / (1 - beta) ticks). The paper sends the predictions as
-they are; docs/results.md gives what smoothing did on the selection seeds.
-
-Latency, observation in to action out: ``python -m zipdpl bench policy`` (target: <= 5 ms).
+with s = 0 at the end of the warm-up (arm joints; the gripper's target is sent as predicted). It
+damps tick-to-tick jitter, and a steady step (a steady motion) passes unchanged, so the arm is not
+slowed down. (Smoothing the targets themselves would be: the model predicts one tick's motion
+from the measured pose, and a low-pass of such targets moves at 1 - beta of that speed.) The paper
+sends the predictions as they are; docs/results.md gives what smoothing did on the selection seeds.
 """
 
 from pathlib import Path
@@ -103,7 +106,7 @@ class Policy:
         """Start a new trial: zero LSTM state, empty history."""
         self.state = None
         self.tick = 0
-        self.last_target = None  # (8,) the previous tick's target (smoothing)
+        self.step_avg = np.zeros(7, np.float32)  # (7,) the smoothed arm step s_t (smoothing)
         self.history: list[dict] = []
 
     @torch.no_grad()
@@ -124,13 +127,11 @@ class Policy:
         action = target.numpy().astype(np.float32)
         if self.tick < self.warmup_ticks:  # plumbing: hold the pose while the state builds up
             action = np.append(np.asarray(obs["joints"], np.float32)[:7], 0.0).astype(np.float32)
-        elif self.smoothing > 0.0:  # plumbing: low-pass the arm's targets (off by default)
-            prev = self.last_target
-            if prev is None:  # the first command sent: smooth from the measured pose
-                prev = np.asarray(obs["joints"], np.float32)
+        elif self.smoothing > 0.0:  # plumbing: low-pass the arm's steps (off by default)
+            q = np.asarray(obs["joints"], np.float32)[:7]
             beta = np.float32(self.smoothing)
-            action[:7] = beta * prev[:7] + (1 - beta) * action[:7]
-        self.last_target = action.copy()
+            self.step_avg = beta * self.step_avg + (1 - beta) * (action[:7] - q)
+            action[:7] = q + self.step_avg
         self.tick += 1
         if self.keep_history:
             self.history.append(
