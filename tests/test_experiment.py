@@ -73,6 +73,8 @@ def _row(name, seed, succ, load=None):
         "load": load or {k: None for k in states},
         "mean_progress": 0.5,
         "dropped": 3,
+        "progress": {"i": 0.25, "ii": 0.5, "iii": 0.75},
+        "drops": {"i": 1, "ii": 2, "iii": 0},
     }
 
 
@@ -93,6 +95,10 @@ def test_tables_average_over_seeds():
     assert "| D | 0 | 100.0 % [96.7 %] |" in md  # one seed: no spread
     assert "| B | 12.0 / 6.0 [15.8 / 8.0] | 20.0 / 8.0 [22.5 / 10.1] |" in md
     assert "| D | - [12.5 / 7.8] | - [14.7 / 8.0] |" in md
+    # the counts per run: successes · mean progress · drops, per state and over all
+    assert (
+        "| B | 1 | 10/10 · 0.25 · 1 | 0/10 · 0.50 · 2 | 0/10 · 0.75 · 0 | 10/30 · 0.50 · 3 |" in md
+    )
 
 
 def test_reproduce_resumes_and_writes_the_tables(demos, tmp_path):

@@ -116,7 +116,9 @@ def experiment(
 
     The row: ``name``, ``variant``, ``overrides``, ``seed``, ``epochs``, ``trials_per_state``,
     ``success`` {state: rate in [0, 1], "all": ...}, ``successes`` {state: count}, ``load``
-    {state: (max, avg) or None}, ``mean_progress``, ``dropped``, ``train_s``, ``eval_s``, ``run``.
+    {state: (max, avg) or None}, ``mean_progress`` and ``dropped`` (over all trials),
+    ``progress`` {state: mean progress} and ``drops`` {state: count}, ``train_s``, ``eval_s``,
+    ``run``.
     """
     from zipdpl.evaluate import DEFAULT_SEED, evaluate
     from zipdpl.policy import WARMUP_TICKS
@@ -200,6 +202,8 @@ def row_from_results(res: dict, name: str, seed: int, train_s=None, run=None) ->
         },
         "mean_progress": res["overall"]["mean_progress"],
         "dropped": res["overall"]["dropped"],
+        "progress": {k: b["mean_progress"] for k, b in st.items()},  # mean per state
+        "drops": {k: b["dropped"] for k, b in st.items()},  # trials that dropped the puller
         "train_s": train_s,
         "eval_s": res.get("wall_s"),
         "run": run,

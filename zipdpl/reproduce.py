@@ -174,18 +174,22 @@ def tables_markdown(rows: list[dict]) -> str:
         lines.append(f"| {name} | {seeds} | " + " | ".join(cells) + " |")
     lines += [
         "",
-        "Counts per run (successes of trials per state):",
+        "Counts per run, per bag state: successes of trials · mean progress at the end (the share"
+        " of the zipper opened) · trials that dropped the puller",
         "",
-        "| Model | seed | " + " | ".join(f"({s})" for s in states) + " | mean progress | dropped |",
-        "|---" * (len(states) + 4) + "|",
+        "| Model | seed | " + " | ".join(f"({s})" for s in states) + " | All |",
+        "|---" * (len(states) + 3) + "|",
     ]
     for r in rows:
         n = r["trials_per_state"]
-        lines.append(
-            f"| {r['name']} | {r['seed']} | "
-            + " | ".join(f"{r['successes'][k]}/{n}" for k in states)
-            + f" | {r['mean_progress']:.2f} | {r['dropped']} |"
-        )
+        cells = []
+        for k in states:
+            c = f"{r['successes'][k]}/{n}"
+            if "progress" in r:  # rows written before the per-state figures have counts only
+                c += f" · {r['progress'][k]:.2f} · {r['drops'][k]}"
+            cells.append(c)
+        cells.append(f"{r['successes']['all']}/{3 * n} · {r['mean_progress']:.2f} · {r['dropped']}")
+        lines.append(f"| {r['name']} | {r['seed']} | " + " | ".join(cells) + " |")
 
     def load(v):
         return "-" if v is None else f"{v[0]:.1f} / {v[1]:.1f}"
