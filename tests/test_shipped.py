@@ -37,3 +37,26 @@ def test_shipped_evaluation_is_consistent(name):
         f"{100 * b['success_rate']:.1f} % ({b['successes']}/30)" for b in res["states"].values()
     )
     assert counts in docs, f"docs/results.md does not quote {name}: {counts}"
+
+
+def test_reproduction_rows_agree_with_checkpoints_and_docs():
+    """Issue 5's committed rows (data/sample/ablation/): one per model A-E for the first training
+    seed, each made from the committed checkpoint of that model, and docs/results.md holds the
+    tables built from exactly these rows."""
+    from zipdpl.reproduce import BEGIN, END, load_rows, tables_markdown
+
+    rows = load_rows(CK.parent / "ablation")
+    first = min(r["seed"] for r in rows)
+    assert sorted(r["name"] for r in rows if r["seed"] == first) == list("ABCDE")
+    for r in rows:
+        n = r["trials_per_state"]
+        assert n == 30 and r["variant"] == r["name"] and r["overrides"] == ""
+        for state, k in r["successes"].items():
+            total = 3 * n if state == "all" else n
+            assert r["success"][state] == pytest.approx(k / total)
+        if r["seed"] == first:  # the released checkpoint is that run's
+            ck = load_checkpoint(CK / f"{r['name']}.pt")
+            assert ck["variant"] == r["name"] and ck["epoch"] == r["epochs"] == 300
+            assert sorted(ck["demo_seeds"]) == list(range(36))
+    docs = (CK.parents[2] / "docs" / "results.md").read_text()
+    assert f"{BEGIN}\n{tables_markdown(rows)}\n{END}" in docs, "run reproduce --tables-only"
