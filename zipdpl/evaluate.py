@@ -1,6 +1,6 @@
 """Evaluation by closed-loop trials, with the paper's protocol and its Tables I and II.
 
-Paper, Sec. IV-D: for each of the three initial bag states, 30 trials; a trial succeeds if the bag
+Paper, Sec. IV-B: for each of the three initial bag states, 30 trials; a trial succeeds if the bag
 is unzipped within 10 s. Table I gives the success rate per state and over all; Table II the maximum
 and average load on the fingertips, over successful trials.
 

@@ -1,6 +1,6 @@
 """Experiments: train a model variant and evaluate it in one call, and the paper's ablation A-E.
 
-Paper, Sec. IV-D and Tables I-II: five models (A-E) trained on the same demonstrations and each
+Paper, Sec. IV-B and Tables I-II: five models (A-E) trained on the same demonstrations and each
 tried 30 times per initial bag state; Table I gives the success rates, Table II the fingertip
 loads of B (without tactility) and D (with it) in states (i) and (iii). Here a *variant* is a
 ``ModelConfig``: one of A-E or any change of it, e.g. ``ModelConfig(num_points=8)``.

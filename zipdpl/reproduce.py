@@ -1,6 +1,6 @@
 """The paper's ablation in simulation: train models A-E, evaluate them, write Tables I and II.
 
-Paper, Sec. IV-D: the five models differ only in SMT, tactility and the tactile encoder (A base;
+Paper, Sec. IV-B: the five models differ only in SMT, tactility and the tactile encoder (A base;
 B + SMT; C + tactility through a CNN; D + both; E + both with a fully connected tactile encoder).
 All are trained on the same 36 demonstrations with the same settings and tried 30 times per
 initial bag state.
