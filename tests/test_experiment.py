@@ -2,6 +2,7 @@
 trained and evaluated once and reused after, the tables aggregate seeds as numpy does by hand."""
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -127,6 +128,14 @@ def test_reproduce_resumes_and_writes_the_tables(demos, tmp_path):
     assert again == rows  # finished runs reused
     assert (tmp_path / "runs" / "D_s1" / "checkpoint.pt").stat().st_mtime_ns == stamp
     assert (tmp_path / "ckpt" / "D.pt").stat().st_mtime_ns == kept
+    # a fresh clone: the rows are committed, the run folders (out/) are not -> nothing runs again
+    shutil.rmtree(tmp_path / "runs")
+    fresh = reproduce("AD", seeds=(0, 1), progress_bar=False, **kw, **dirs)
+    assert fresh == rows and not (tmp_path / "runs").exists()
+    # another protocol (here: 2 trials) is not the committed result: it runs
+    kw2 = dict(kw, trials=2)
+    (other,) = reproduce("A", seeds=(0,), progress_bar=False, **kw2, **dirs)
+    assert other["trials_per_state"] == 2 and (tmp_path / "runs" / "A_s0").exists()
     with pytest.raises(ValueError, match="letters among ABCDE"):
         reproduce("AX", **kw, **dirs)
 

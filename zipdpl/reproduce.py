@@ -10,8 +10,10 @@ initial bag state.
     python -m zipdpl reproduce --tables-only        # the tables again from the committed results
 
 Each (model, seed) is one ``zipdpl.experiment.experiment`` in ``out/reproduce/<model>_s<seed>``.
-It resumes: a finished training is not repeated and a finished evaluation is reused, so an
-interrupted reproduction continues where it stopped. Seeds run in the outer loop, so one
+It resumes: a (model, seed) whose row is already in ``rows_dir`` with the same setting is kept
+(so in a fresh clone, with the committed rows, it runs only the seeds still missing); a finished
+training is not repeated and a finished evaluation is reused, so an interrupted reproduction
+continues where it stopped. Seeds run in the outer loop, so one
 complete seed of A-E comes first. Each finished run's row goes to
 ``data/sample/ablation/<model>_s<seed>.json`` (committed, small), the first seed's checkpoint to
 ``data/sample/checkpoints/<model>.pt`` (released; a file already there, such as the shipped D, is
@@ -75,9 +77,20 @@ def reproduce(
         print(f"no demos in {data}: collecting the paper's 36 (python -m zipdpl collect)")
         collect(36, Path(data), seed=0, progress_bar=progress_bar)
     rows = []
+    # what a row was made with beyond the setting ({} for the setting's defaults), as JSON holds it
+    protocol = {"overrides": dict(overrides or {}), **experiment_kw}
+    protocol = json.loads(json.dumps(protocol, default=str)) if any(protocol.values()) else {}
     for seed in seeds:
         for m in models:
             print(f"== model {m}, training seed {seed} ==", flush=True)
+            done = Path(rows_dir) / f"{m}_s{seed}.json" if rows_dir is not None else None
+            if done is not None and done.exists():
+                row = json.loads(done.read_text())
+                if row.get("setting") == setting and row.get("protocol", {}) == protocol:
+                    # a committed result (e.g. in a fresh clone, where out/ is empty): kept
+                    print(f"kept {done} (delete it to run model {m}, seed {seed} again)")
+                    rows.append(row)
+                    continue
             run = Path(out) / f"{m}_s{seed}"
             row = experiment(
                 get_variant(m, **overrides) if overrides else m,
@@ -90,6 +103,8 @@ def reproduce(
                 **experiment_kw,
             )
             row["setting"] = setting
+            if protocol:
+                row["protocol"] = protocol
             rows.append(row)
             if rows_dir is not None:
                 write_text(Path(rows_dir) / f"{m}_s{seed}.json", json.dumps(row, indent=1) + "\n")
