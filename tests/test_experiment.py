@@ -163,3 +163,24 @@ def test_bench_eval_and_the_recorded_reproduction_time(demos, tmp_path, capsys):
         "total_s": 330.5,
     }
     assert reproduction_time(tmp_path / "none") is None
+
+
+def test_reproduce_cli_keeps_other_settings_away_from_the_committed_results(monkeypatch, tmp_path):
+    import zipdpl.reproduce as rep
+
+    calls = []
+
+    def fake(*args, **kw):
+        calls.append((args, kw))
+        return [_row("A", 0, (1, 0, 1))]
+
+    monkeypatch.setattr(rep, "reproduce", fake)
+    argv = ["--setting", "class", "--models", "A", "--seeds", "0", "--out", str(tmp_path)]
+    assert rep.main(argv) == 0
+    (args, kw), *_ = calls
+    assert args[2] == "class" and kw["rows_dir"] == tmp_path / "rows_class"
+    assert kw["doc"] is None and kw["checkpoints_dir"] is None  # docs and checkpoints left alone
+    calls.clear()
+    assert rep.main(["--setting", "paper", "--models", "A", "--seeds", "0"]) == 0
+    (args, kw), *_ = calls
+    assert args[2] == "paper" and "rows_dir" not in kw  # the defaults: data/sample, docs

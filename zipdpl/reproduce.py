@@ -292,7 +292,12 @@ def main(argv=None) -> int:
     )
     p.add_argument("--models", default=MODELS, help="which of A-E (default ABCDE)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="training seeds")
-    p.add_argument("--setting", choices=sorted(SETTINGS), default=None, help="default: paper")
+    p.add_argument(
+        "--setting",
+        choices=sorted(SETTINGS),
+        default=None,
+        help="default: paper; another setting writes its rows under --out, not to the docs",
+    )
     p.add_argument("--workers", type=int, default=2, help="evaluation processes")
     p.add_argument("--data", default="data/demos")
     p.add_argument("--out", default="out/reproduce")
@@ -303,8 +308,24 @@ def main(argv=None) -> int:
             rows = load_rows()
             write_tables(rows)
             print(tables_markdown(rows))
-        else:
+        elif (a.setting or zipdpl.pick("paper", "fast")) == "paper":
             reproduce(a.models, a.seeds, a.setting, a.workers, a.data, a.out)
+        else:  # another setting: its rows must not replace the committed paper-setting results
+            setting = a.setting or "fast"
+            rows = reproduce(
+                a.models,
+                a.seeds,
+                setting,
+                a.workers,
+                a.data,
+                a.out,
+                rows_dir=Path(a.out) / f"rows_{setting}",
+                checkpoints_dir=None,
+                doc=None,
+                chart=Path(a.out) / f"ablation_{setting}.png",
+            )
+            print(tables_markdown(rows))
+            print(f"rows in {Path(a.out) / f'rows_{setting}'} (docs/results.md is left alone)")
     except ValueError as e:
         print(f"reproduce: {e}", file=sys.stderr)
         return 2
