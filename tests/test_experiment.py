@@ -165,22 +165,18 @@ def test_bench_eval_and_the_recorded_reproduction_time(demos, tmp_path, capsys):
     assert reproduction_time(tmp_path / "none") is None
 
 
-def test_reproduce_cli_keeps_other_settings_away_from_the_committed_results(monkeypatch, tmp_path):
+def test_only_the_paper_setting_writes_the_committed_results(monkeypatch, demos, tmp_path):
     import zipdpl.reproduce as rep
 
-    calls = []
-
-    def fake(*args, **kw):
-        calls.append((args, kw))
-        return [_row("A", 0, (1, 0, 1))]
-
-    monkeypatch.setattr(rep, "reproduce", fake)
-    argv = ["--setting", "class", "--models", "A", "--seeds", "0", "--out", str(tmp_path)]
-    assert rep.main(argv) == 0
-    (args, kw), *_ = calls
-    assert args[2] == "class" and kw["rows_dir"] == tmp_path / "rows_class"
-    assert kw["doc"] is None and kw["checkpoints_dir"] is None  # docs and checkpoints left alone
-    calls.clear()
-    assert rep.main(["--setting", "paper", "--models", "A", "--seeds", "0"]) == 0
-    (args, kw), *_ = calls
-    assert args[2] == "paper" and "rows_dir" not in kw  # the defaults: data/sample, docs
+    committed = {f: f.stat().st_mtime_ns for f in rep.DEFAULT_ROWS.glob("*.json")}
+    docs = rep.DEFAULT_DOC.read_text()
+    fake = _row("A", 0, (1, 0, 1))
+    monkeypatch.setattr(rep, "experiment", lambda *a, **kw: dict(fake))  # no training here
+    rows = rep.reproduce("A", seeds=(0,), setting="class", data=demos, out=tmp_path)
+    assert [r["name"] for r in rows] == ["A"] and rows[0]["setting"] == "class"
+    assert json.loads((tmp_path / "rows_class" / "A_s0.json").read_text())["setting"] == "class"
+    assert (tmp_path / "ablation_class.png").stat().st_size > 1000
+    assert {f: f.stat().st_mtime_ns for f in rep.DEFAULT_ROWS.glob("*.json")} == committed
+    assert rep.DEFAULT_DOC.read_text() == docs
+    assert rep.destinations("paper")["rows_dir"] == rep.DEFAULT_ROWS
+    assert rep.destinations("paper")["doc"] == rep.DEFAULT_DOC

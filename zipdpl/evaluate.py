@@ -264,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
         "--warmup", type=int, default=None, help="ticks the robot holds still first (policy.py)"
     )
     p.add_argument(
-        "--smoothing", type=float, default=0.0, help="low-pass the arm's targets (policy.py)"
+        "--smoothing", type=float, default=0.0, help="low-pass the arm's steps, 0 to <1 (policy.py)"
     )
     p.add_argument(
         "--no-command-offset", action="store_true", help="send the raw predictions (policy.py)"

@@ -83,9 +83,11 @@ class Policy:
         if isinstance(warmup_ticks, bool) or not isinstance(warmup_ticks, int) or warmup_ticks < 0:
             raise ValueError(f"warmup_ticks: expected an integer >= 0, got {warmup_ticks!r}")
         self.warmup_ticks = warmup_ticks
-        if isinstance(smoothing, bool) or not isinstance(smoothing, int | float):
-            raise ValueError(f"smoothing: expected a number in [0, 1), got {smoothing!r}")
-        if not 0.0 <= smoothing < 1.0:
+        if (
+            isinstance(smoothing, bool)
+            or not isinstance(smoothing, int | float)
+            or not (0.0 <= smoothing < 1.0)
+        ):
             raise ValueError(f"smoothing: expected a number in [0, 1), got {smoothing!r}")
         self.smoothing = float(smoothing)
         self.reset()

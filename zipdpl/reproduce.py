@@ -44,6 +44,27 @@ DEFAULT_CHART = ROOT / "docs" / "images" / "ablation.png"
 MODELS = "ABCDE"
 
 
+def destinations(setting: str, out="out/reproduce") -> dict:
+    """Where a reproduction's results go by default. The paper setting's are the committed ones:
+    rows in data/sample/ablation/, the first seed's checkpoints in data/sample/checkpoints/, the
+    tables in docs/results.md and the chart in docs/images/. Any other setting's stay under
+    ``out`` (rows in ``rows_<setting>/``, the chart beside them; no checkpoints, no docs), so that
+    a quick run never replaces the committed results."""
+    if setting == "paper":
+        return dict(
+            rows_dir=DEFAULT_ROWS,
+            checkpoints_dir=DEFAULT_CHECKPOINTS,
+            doc=DEFAULT_DOC,
+            chart=DEFAULT_CHART,
+        )
+    return dict(
+        rows_dir=Path(out) / f"rows_{setting}",
+        checkpoints_dir=None,
+        doc=None,
+        chart=Path(out) / f"ablation_{setting}.png",
+    )
+
+
 def reproduce(
     models: str = MODELS,
     seeds=(0, 1, 2),
@@ -51,18 +72,20 @@ def reproduce(
     workers: int = 2,
     data: str = "data/demos",
     out: str = "out/reproduce",
-    rows_dir=DEFAULT_ROWS,
-    checkpoints_dir=DEFAULT_CHECKPOINTS,
-    doc=DEFAULT_DOC,
-    chart=DEFAULT_CHART,
+    rows_dir="auto",
+    checkpoints_dir="auto",
+    doc="auto",
+    chart="auto",
     progress_bar: bool = True,
     overrides: dict | None = None,
     **experiment_kw,
 ) -> list[dict]:
     """Train and evaluate every model of ``models`` for every seed (resuming), then write the
     tables; returns the rows. ``rows_dir``, ``checkpoints_dir``, ``doc``, ``chart``: where the
-    results go (None: not written). ``overrides``: ModelConfig fields changed in every model
-    (e.g. smaller sizes for a test). ``experiment_kw`` go to ``experiment`` (e.g. ``epochs``)."""
+    results go (None: not written; "auto": ``destinations(setting, out)``, so that only the paper
+    setting writes to data/sample and docs). ``overrides``: ModelConfig fields changed in every
+    model (e.g. smaller sizes for a test). ``experiment_kw`` go to ``experiment`` (e.g.
+    ``epochs``)."""
     from zipdpl.model import get_variant
     from zipdpl.train import CHECKPOINT, release_checkpoint
 
@@ -70,6 +93,16 @@ def reproduce(
         if m not in PAPER_SUCCESS:
             raise ValueError(f"models: expected letters among {MODELS}, got {m!r}")
     setting = setting or zipdpl.pick("paper", "fast")
+    auto = destinations(setting, out)
+    rows_dir, checkpoints_dir, doc, chart = (
+        auto[k] if v == "auto" else v
+        for k, v in (
+            ("rows_dir", rows_dir),
+            ("checkpoints_dir", checkpoints_dir),
+            ("doc", doc),
+            ("chart", chart),
+        )
+    )
     t0 = time.time()
     if not sorted(Path(data).glob("*.npz")):
         from zipdpl.sim.collect import collect
@@ -197,12 +230,9 @@ def tables_markdown(rows: list[dict]) -> str:
     ]
     for r in rows:
         n = r["trials_per_state"]
-        cells = []
-        for k in states:
-            c = f"{r['successes'][k]}/{n}"
-            if "progress" in r:  # rows written before the per-state figures have counts only
-                c += f" · {r['progress'][k]:.2f} · {r['drops'][k]}"
-            cells.append(c)
+        cells = [
+            f"{r['successes'][k]}/{n} · {r['progress'][k]:.2f} · {r['drops'][k]}" for k in states
+        ]
         cells.append(f"{r['successes']['all']}/{3 * n} · {r['mean_progress']:.2f} · {r['dropped']}")
         lines.append(f"| {r['name']} | {r['seed']} | " + " | ".join(cells) + " |")
 
@@ -308,24 +338,13 @@ def main(argv=None) -> int:
             rows = load_rows()
             write_tables(rows)
             print(tables_markdown(rows))
-        elif (a.setting or zipdpl.pick("paper", "fast")) == "paper":
-            reproduce(a.models, a.seeds, a.setting, a.workers, a.data, a.out)
-        else:  # another setting: its rows must not replace the committed paper-setting results
-            setting = a.setting or "fast"
-            rows = reproduce(
-                a.models,
-                a.seeds,
-                setting,
-                a.workers,
-                a.data,
-                a.out,
-                rows_dir=Path(a.out) / f"rows_{setting}",
-                checkpoints_dir=None,
-                doc=None,
-                chart=Path(a.out) / f"ablation_{setting}.png",
-            )
-            print(tables_markdown(rows))
-            print(f"rows in {Path(a.out) / f'rows_{setting}'} (docs/results.md is left alone)")
+        else:
+            setting = a.setting or zipdpl.pick("paper", "fast")
+            rows = reproduce(a.models, a.seeds, setting, a.workers, a.data, a.out)
+            where = destinations(setting, a.out)
+            if where["doc"] is None:  # another setting: the tables here, the docs left alone
+                print(tables_markdown(rows))
+                print(f"rows in {where['rows_dir']} (data/sample and docs/results.md left alone)")
     except ValueError as e:
         print(f"reproduce: {e}", file=sys.stderr)
         return 2
