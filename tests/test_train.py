@@ -239,3 +239,32 @@ def test_windowed_training_makes_more_updates_and_resumes_exactly(demos, tmp_pat
         train(tiny_config(demos, tmp_path / "long", window=50), progress_bar=False)
     with pytest.raises(ValueError, match="window: expected"):
         train(tiny_config(demos, tmp_path / "one", window=1), progress_bar=False)
+
+
+def test_feedback_training_uses_the_fed_back_forward_and_resumes(demos, tmp_path, monkeypatch):
+    """feedback=f reaches the model's forward in training (validation stays teacher-forced);
+    it is a saved setting, so resuming with another one is refused; a run saved before the
+    setting existed resumes as if it had the default (0: teacher forcing)."""
+    seen = []
+    real = train_mod.DeepPredictiveModel.forward
+
+    def spy(self, *args, feedback=0.0, **kw):
+        seen.append(feedback)
+        return real(self, *args, feedback=feedback, **kw)
+
+    monkeypatch.setattr(train_mod.DeepPredictiveModel, "forward", spy)
+    tiny_checkpoint(demos, tmp_path / "fb", epochs=1, feedback=0.5)
+    monkeypatch.undo()
+    assert seen and set(seen) == {0.5}
+    with pytest.raises(ValueError, match="changed settings .*feedback"):
+        train(tiny_config(demos, tmp_path / "fb", epochs=2), resume=True, progress_bar=False)
+    with pytest.raises(ValueError, match="feedback: expected a number in"):
+        train(tiny_config(demos, tmp_path / "bad", feedback=2.0), progress_bar=False)
+
+    # An older run: its saved settings lack "feedback".
+    old = tiny_checkpoint(demos, tmp_path / "old", epochs=1)
+    ckpt = load_checkpoint(old)
+    del ckpt["train_config"]["feedback"]
+    save_checkpoint(old, ckpt)
+    _, path = train(tiny_config(demos, tmp_path / "old", epochs=2), resume=True, progress_bar=False)
+    assert load_checkpoint(path)["epoch"] == 2

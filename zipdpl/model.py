@@ -198,10 +198,19 @@ class DeepPredictiveModel(nn.Module):
         maps = self._image_maps(image)  # (N, 2K, 16, 16)
         return self.soft_argmax.weights(maps[:, : self.cfg.num_points])  # (N, K, 16, 16)
 
-    def forward(self, image, tactile, joints, state=None) -> ModelOutput:
-        """Whole sequences: image (B,T,3,H,W), tactile (B,T,6,4,4) or None, joints (B,T,M)."""
+    def forward(self, image, tactile, joints, state=None, feedback: float = 0.0) -> ModelOutput:
+        """Whole sequences: image (B,T,3,H,W), tactile (B,T,6,4,4) or None, joints (B,T,M).
+
+        ``feedback`` (training only, not in the paper): the share of the model's own prediction
+        in the joints it takes from t = 1 on, joints_in_t = (1 - feedback) joints_t + feedback
+        x its prediction for t (made at t - 1), as in closed loop, where the robot's joints are
+        where the last command sent them. 0 (the default) is teacher forcing, as the paper.
+        The LSTM then steps through time in Python, about 1.3x slower (docs/training.md).
+        """
         b, t = self._check_inputs(image, tactile, joints, sequence=True)
-        return self._run(image, tactile, joints, state, b, t)
+        if not (isinstance(feedback, int | float) and 0 <= feedback <= 1):
+            raise ValueError(f"feedback: expected a number in [0, 1], got {feedback!r}")
+        return self._run(image, tactile, joints, state, b, t, feedback)
 
     def step(self, image, tactile, joints, state=None) -> ModelOutput:
         """One time step: image (B,3,H,W), tactile (B,6,4,4) or None, joints (B,M); carried state.
@@ -224,7 +233,7 @@ class DeepPredictiveModel(nn.Module):
         # .contiguous(): default layout from here to the decoder (see the note on layouts below).
         return self.maps(trunk).contiguous()
 
-    def _run(self, image, tactile, joints, state, b, t) -> ModelOutput:
+    def _run(self, image, tactile, joints, state, b, t, feedback=0.0) -> ModelOutput:
         cfg, n, k = self.cfg, b * t, self.cfg.num_points
         s = cfg.image_size
 
@@ -238,16 +247,28 @@ class DeepPredictiveModel(nn.Module):
         if cfg.use_tactile:
             tac = self.tactile_encoder(tactile.reshape(n, CHANNELS, ROWS, COLS))  # (N, D_p)
             lstm_in.append(tac.reshape(b, t, -1))  # (B, T, D_p)
-        h, state = self.lstm(torch.cat(lstm_in, dim=-1), state)  # h: (B, T, hidden)
+        x = torch.cat(lstm_in, dim=-1)  # (B, T, 2K + M [+ D_p])
+        if feedback == 0:  # teacher forcing (the paper): the LSTM over all T at once
+            h, state = self.lstm(x, state)  # h: (B, T, hidden)
+            joint_out = self._joint_head(h)  # (B, T, M), (B, T, M, J) or None
+        else:  # the joints fed back step by step (see ``forward``)
+            m0 = 2 * k  # where the joints sit in x
+            hs, outs = [], []
+            for i in range(t):
+                xi = x[:, i : i + 1]  # (B, 1, n_in)
+                if i > 0:
+                    mixed = (1 - feedback) * joints[:, i : i + 1] + feedback * outs[-1][0]
+                    xi = torch.cat([xi[..., :m0], mixed, xi[..., m0 + cfg.joints :]], dim=-1)
+                hi, state = self.lstm(xi, state)  # (B, 1, hidden)
+                hs.append(hi)
+                outs.append(self._joint_head(hi))
+            h = torch.cat(hs, dim=1)  # (B, T, hidden)
+            logits = None if outs[0][1] is None else torch.cat([o[1] for o in outs], dim=1)
+            joint_out = (torch.cat([o[0] for o in outs], dim=1), logits)
+        pred_joints, joint_logits = joint_out
 
-        # Heads: predicted attention points, joints, tactile features for t+1.
+        # Heads: predicted attention points, tactile features for t+1 (the joints above).
         predicted_points = torch.sigmoid(self.points_head(h)).reshape(b, t, k, 2)  # (B, T, K, 2)
-        if cfg.use_smt:
-            joint_logits = self.joint_head(h).reshape(b, t, cfg.joints, cfg.bins)  # (B,T,M,J)
-            pred_joints = self.smt.decode(torch.softmax(joint_logits, dim=-1))  # (B, T, M)
-        else:
-            joint_logits = None
-            pred_joints = torch.sigmoid(self.joint_head(h))  # (B, T, M)
         pred_tactile = None
         if cfg.use_tactile:
             z = torch.tanh(self.tactile_head(h)).reshape(n, -1)  # (N, D_p)
@@ -274,6 +295,16 @@ class DeepPredictiveModel(nn.Module):
             predicted_points=predicted_points,
             state=state,
         )
+
+    def _joint_head(self, h):
+        """LSTM output (B, T, hidden) -> predicted joints (B, T, M) in [0, 1] and, with SMT, the
+        logits over the bins (B, T, M, J) (else None)."""
+        cfg = self.cfg
+        b, t = h.shape[:2]
+        if cfg.use_smt:
+            logits = self.joint_head(h).reshape(b, t, cfg.joints, cfg.bins)  # (B, T, M, J)
+            return self.smt.decode(torch.softmax(logits, dim=-1)), logits  # (B, T, M)
+        return torch.sigmoid(self.joint_head(h)), None  # (B, T, M)
 
     # --- plumbing: input checks ---------------------------------------------------------------
     def _check_inputs(self, image, tactile, joints, sequence: bool):

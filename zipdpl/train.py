@@ -93,6 +93,12 @@ class TrainConfig:
     a trial starts), the others at random ticks, and shuffles them; each window starts from a
     zero LSTM state. The same compute then makes T // window times more updates, from batches
     mixed over demos and times (docs/training.md)."""
+    feedback: float = 0.0
+    """Share of the model's own joint prediction in its joint input during training, from the
+    second tick on: joints_in_t = (1 - feedback) joints_t + feedback x prediction_t (``forward``
+    of ``DeepPredictiveModel``). 0: teacher forcing, as the paper. Not in the paper: public
+    trainers of this model family mix predictions into the inputs so that the model learns to
+    run on its own output, as it must in closed loop (docs/training.md)."""
     alpha_start: float = 1e-4
     """alpha at epoch 0 (the paper: 1e-4)."""
     alpha_end: float = 0.1
@@ -222,6 +228,9 @@ def _check_config(tc: TrainConfig):
     w = tc.window
     if w is not None and (isinstance(w, bool) or not isinstance(w, int) or w < 2):
         raise ValueError(f"window: expected None or an integer >= 2 ticks, got {w!r}")
+    f = tc.feedback
+    if isinstance(f, bool) or not (isinstance(f, int | float) and 0 <= f <= 1):
+        raise ValueError(f"feedback: expected a number in [0, 1], got {f!r}")
     if not (isinstance(tc.lr, int | float) and 0 < tc.lr < 1):
         raise ValueError(f"lr: expected a number in (0, 1), got {tc.lr!r}")
 
@@ -247,11 +256,14 @@ def _step(lt, opt, epoch, ckpt_path, bar):
     opt.step()
 
 
-def batch_loss(model, inputs: dict, targets: dict, alpha: float, joints_weight: float = 1.0):
+def batch_loss(
+    model, inputs: dict, targets: dict, alpha: float, joints_weight: float = 1.0, feedback=0.0
+):
     """The combined loss g of one batch: the model run over ``inputs`` (image, tactile, joints,
-    as ``DemoDataset.batch`` gives them), its predictions compared with ``targets``."""
+    as ``DemoDataset.batch`` gives them; ``feedback`` as in ``TrainConfig``), its predictions
+    compared with ``targets``."""
     tactile = inputs["tactile"] if model.cfg.use_tactile else None
-    out = model(inputs["image"], tactile, inputs["joints"])
+    out = model(inputs["image"], tactile, inputs["joints"], feedback=feedback)
     return combined_loss(
         out,
         targets["image"],
@@ -309,6 +321,8 @@ def train(tc: TrainConfig, resume: bool = False, progress_bar: bool = True, on_e
             )
         saved = ckpt.get("train_config", {})
         now = _jsonable(dataclasses.asdict(tc))
+        # A setting added after the run was saved counts as its default.
+        saved = {**_jsonable(dataclasses.asdict(TrainConfig())), **saved}
         changed = {
             k: (saved.get(k), now[k])
             for k in now
@@ -392,7 +406,7 @@ def train(tc: TrainConfig, resume: bool = False, progress_bar: bool = True, on_e
             noisy = add_noise(clean, tc.image_noise, tc.joints_noise, generator=gen)
             clean = {k: v.to(device) for k, v in clean.items()}
             noisy = {k: v.to(device) for k, v in noisy.items()}
-            lt = batch_loss(model, noisy, clean, alpha, joints_weight)
+            lt = batch_loss(model, noisy, clean, alpha, joints_weight, tc.feedback)
             _step(lt, opt, epoch, ckpt_path, bar)
             for k, v in lt.as_dict().items():
                 sums[k] = sums.get(k, 0.0) + v * len(idx)
@@ -579,6 +593,14 @@ def main(argv: list[str] | None = None) -> int:
         metavar="L",
         help="train on windows of L ticks, T // L per demo (default: whole sequences)",
     )
+    p.add_argument(
+        "--feedback",
+        type=float,
+        default=0.0,
+        metavar="F",
+        help="share of the model's own joint prediction in its joint input (default 0: teacher "
+        "forcing, as the paper)",
+    )
     p.add_argument("--device", default="auto", help="auto, cpu or cuda")
     p.add_argument(
         "--release",
@@ -617,6 +639,7 @@ def main(argv: list[str] | None = None) -> int:
         image_noise=a.image_noise,
         joints_noise=a.joints_noise,
         window=a.window,
+        feedback=a.feedback,
         alpha_end_epoch=1000 if a.full else None,
         joint_loss=a.joint_loss or ("paper" if a.full else "per_joint"),
         device=a.device,
