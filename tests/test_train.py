@@ -203,6 +203,33 @@ def test_next_step_joint_error_against_numpy(demos, tmp_path):
     assert len(err["model"]) == 8 and all(e > 0 for e in err["model"])
 
 
+def test_free_running_joint_error_against_a_loop_of_steps(demos, tmp_path):
+    import numpy as np
+
+    from zipdpl.data import DemoDataset, find_demos, load_demo
+    from zipdpl.train import free_running_joint_error
+
+    ck = load_checkpoint(tiny_checkpoint(demos, tmp_path, epochs=1))
+    model, bounds = model_from_checkpoint(ck)
+    files = find_demos(demos)
+    ds = DemoDataset(files, bounds=bounds)
+    err = free_running_joint_error(model, ds)
+    raw = np.stack([load_demo(f)["joints"] for f in files]).astype(np.float64)  # (N, T, 8)
+    hold = np.abs(raw[:, 1:] - raw[:, :1]).mean(axis=(0, 1))  # never moving, by hand
+    np.testing.assert_allclose(err["hold"], hold, rtol=1e-3, atol=1e-7)
+    # The model's part, by hand: step() through each demo on its own predicted joints.
+    b = ds.batch(range(len(ds)))
+    span = (bounds.joints_hi - bounds.joints_lo).numpy()
+    errs = []
+    with torch.no_grad():
+        state, j = None, b["joints"][:, 0]
+        for t in range(ds.length - 1):
+            o = model.step(b["image"][:, t], b["tactile"][:, t], j, state)
+            state, j = o.state, o.joints
+            errs.append(np.abs((o.joints - b["joints"][:, t + 1]).numpy() * span))
+    np.testing.assert_allclose(err["model"], np.mean(errs, axis=(0, 1)), rtol=1e-3, atol=1e-6)
+
+
 def test_windowed_training_makes_more_updates_and_resumes_exactly(demos, tmp_path, monkeypatch):
     """window=L: T // L windows per demo per epoch (6 demos x 20 ticks, L=5: 24 windows, 8
     batches of 3), each demo's first window at tick 0 (where a trial starts); the random starts

@@ -469,6 +469,25 @@ def next_step_joint_error(model, dataset: DemoDataset) -> dict:
     return {"model": pred.tolist(), "copy": copy.tolist()}
 
 
+@torch.no_grad()
+def free_running_joint_error(model, dataset: DemoDataset) -> dict:
+    """The joints run free: from t = 1 on the model takes its own joint prediction instead of the
+    demo's (``feedback=1``), while the images and tactility stay the demo's. Returns the mean over
+    demos and ticks of |prediction for t+1 - joints at t+1| per joint, in rad (m for the gripper),
+    and the same for "holding" the joints of t = 0 (a model that never moves). Between the
+    teacher-forced error (``next_step_joint_error``) and a closed-loop trial: errors add up as they
+    would on the robot, but the camera and the fingertips do not see them."""
+    model.eval()
+    b = dataset.batch(range(len(dataset)))
+    tac = b["tactile"] if model.cfg.use_tactile else None
+    o = model(b["image"], tac, b["joints"], feedback=1.0)
+    span = dataset.bounds.joints_hi - dataset.bounds.joints_lo  # [0, 1] -> rad, m
+    target = b["joints"][:, 1:] * span
+    pred = (o.joints[:, :-1] * span - target).abs().mean(dim=(0, 1))  # (8,)
+    hold = (b["joints"][:, :1] * span - target).abs().mean(dim=(0, 1))
+    return {"model": pred.tolist(), "hold": hold.tolist()}
+
+
 # ---- the loss log and its plot (plumbing) ------------------------------------------------------
 
 
