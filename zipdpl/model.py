@@ -205,7 +205,7 @@ class DeepPredictiveModel(nn.Module):
         in the joints it takes from t = 1 on, joints_in_t = (1 - feedback) joints_t + feedback
         x its prediction for t (made at t - 1), as in closed loop, where the robot's joints are
         where the last command sent them. 0 (the default) is teacher forcing, as the paper.
-        The LSTM then steps through time in Python, about 1.3x slower (docs/training.md).
+        The LSTM then steps through time in Python (the cost: docs/training.md).
         """
         b, t = self._check_inputs(image, tactile, joints, sequence=True)
         if not (isinstance(feedback, int | float) and 0 <= feedback <= 1):
