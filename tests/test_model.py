@@ -123,8 +123,9 @@ def test_feedback_checked():
     cfg = small("D")
     model = DeepPredictiveModel(cfg)
     image, tactile, joints = inputs(cfg)
-    with pytest.raises(ValueError, match="feedback"):
-        model(image, tactile, joints, feedback=1.5)
+    for bad in (1.5, -0.1, True, "0.5"):
+        with pytest.raises(ValueError, match="feedback"):
+            model(image, tactile, joints, feedback=bad)
 
 
 def test_state_matters():

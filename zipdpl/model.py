@@ -208,7 +208,9 @@ class DeepPredictiveModel(nn.Module):
         The LSTM then steps through time in Python (the cost: docs/training.md).
         """
         b, t = self._check_inputs(image, tactile, joints, sequence=True)
-        if not (isinstance(feedback, int | float) and 0 <= feedback <= 1):
+        if isinstance(feedback, bool) or not (
+            isinstance(feedback, int | float) and 0 <= feedback <= 1
+        ):
             raise ValueError(f"feedback: expected a number in [0, 1], got {feedback!r}")
         return self._run(image, tactile, joints, state, b, t, feedback)
 
