@@ -132,6 +132,12 @@ def test_reproduce_resumes_and_writes_the_tables(demos, tmp_path):
     shutil.rmtree(tmp_path / "runs")
     fresh = reproduce("AD", seeds=(0, 1), progress_bar=False, **kw, **dirs)
     assert fresh == rows and not (tmp_path / "runs").exists()
+    # the released checkpoint is the lowest seed's: a call for seed 1 alone does not release
+    # its run while seed 0 has a row, even with the released file missing
+    (tmp_path / "ckpt" / "A.pt").unlink()
+    (tmp_path / "rows" / "A_s1.json").unlink()
+    reproduce("A", seeds=(1,), progress_bar=False, **kw, **dirs)
+    assert not (tmp_path / "ckpt" / "A.pt").exists()
     # another protocol (here: 2 trials) is not the committed result: it runs
     kw2 = dict(kw, trials=2)
     (other,) = reproduce("A", seeds=(0,), progress_bar=False, **kw2, **dirs)

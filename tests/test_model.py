@@ -112,11 +112,27 @@ def test_feedback_is_a_closed_loop_of_steps(variant, feedback):
         teacher = model(image, tactile, joints)
     # and it is not teacher forcing in disguise
     assert (teacher.joints[:, 2:] - full.joints[:, 2:]).abs().max() > 1e-4
-    # gradients flow through the fed-back predictions
-    model.train()
-    out = model(image, tactile, joints, feedback=feedback)
-    out.joints[:, -1].sum().backward()
-    assert model.joint_head.weight.grad.abs().sum() > 0
+
+    # gradients flow through the fed-back predictions: the same as the loop of steps, and not
+    # those of a loop that detaches each prediction before feeding it back
+    def grads(loss):
+        model.zero_grad()
+        loss.backward()
+        return torch.cat([p.grad.reshape(-1) for p in model.joint_head.parameters()])
+
+    def loop(detach):
+        state, prev = None, None
+        for t in range(T):
+            j = joints[:, t]
+            if t > 0:
+                j = (1 - feedback) * j + feedback * (prev.detach() if detach else prev)
+            o = model.step(image[:, t], tactile[:, t], j, state)
+            state, prev = o.state, o.joints
+        return prev.sum()
+
+    g_full = grads(model(image, tactile, joints, feedback=feedback).joints[:, -1].sum())
+    torch.testing.assert_close(g_full, grads(loop(detach=False)), atol=1e-5, rtol=1e-4)
+    assert (g_full - grads(loop(detach=True))).abs().max() > 1e-6
 
 
 def test_feedback_checked():

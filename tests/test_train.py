@@ -276,15 +276,19 @@ def test_feedback_training_uses_the_fed_back_forward_and_resumes(demos, tmp_path
     real = train_mod.DeepPredictiveModel.forward
 
     def spy(self, *args, feedback=0.0, **kw):
-        seen.append(feedback)
+        seen.append(("train" if self.training else "val", feedback))
         return real(self, *args, feedback=feedback, **kw)
 
     monkeypatch.setattr(train_mod.DeepPredictiveModel, "forward", spy)
-    tiny_checkpoint(demos, tmp_path / "fb", epochs=1, feedback=0.5)
+    tiny_checkpoint(demos, tmp_path / "fb", epochs=1, feedback=0.5, val_demos=1, val_every=1)
     monkeypatch.undo()
-    assert seen and set(seen) == {0.5}
+    assert set(seen) == {("train", 0.5), ("val", 0.0)}
     with pytest.raises(ValueError, match="changed settings .*feedback"):
-        train(tiny_config(demos, tmp_path / "fb", epochs=2), resume=True, progress_bar=False)
+        train(
+            tiny_config(demos, tmp_path / "fb", epochs=2, val_demos=1, val_every=1),
+            resume=True,
+            progress_bar=False,
+        )
     with pytest.raises(ValueError, match="feedback: expected a number in"):
         train(tiny_config(demos, tmp_path / "bad", feedback=2.0), progress_bar=False)
 

@@ -15,7 +15,7 @@ It resumes: a (model, seed) whose row is already in ``rows_dir`` with the same s
 training is not repeated and a finished evaluation is reused, so an interrupted reproduction
 continues where it stopped. Seeds run in the outer loop, so one
 complete seed of A-E comes first. Each finished run's row goes to
-``data/sample/ablation/<model>_s<seed>.json`` (committed, small), the first seed's checkpoint to
+``data/sample/ablation/<model>_s<seed>.json`` (committed, small), the lowest seed's checkpoint to
 ``data/sample/checkpoints/<model>.pt`` (released; a file already there, such as the shipped D, is
 kept), and the tables from all rows there into
 docs/results.md between the markers below, with a bar chart in docs/images/ablation.png.
@@ -46,7 +46,7 @@ MODELS = "ABCDE"
 
 def destinations(setting: str, out="out/reproduce") -> dict:
     """Where a reproduction's results go by default. The paper setting's are the committed ones:
-    rows in data/sample/ablation/, the first seed's checkpoints in data/sample/checkpoints/, the
+    rows in data/sample/ablation/, the lowest seed's checkpoints in data/sample/checkpoints/, the
     tables in docs/results.md and the chart in docs/images/. Any other setting's stay under
     ``out`` (rows in ``rows_<setting>/``, the chart beside them; no checkpoints, no docs), so that
     a quick run never replaces the committed results."""
@@ -141,7 +141,14 @@ def reproduce(
             rows.append(row)
             if rows_dir is not None:
                 write_text(Path(rows_dir) / f"{m}_s{seed}.json", json.dumps(row, indent=1) + "\n")
-            if checkpoints_dir is not None and seed == seeds[0]:
+            # The released checkpoint is the lowest training seed's, over this call's seeds and
+            # the rows already there (a call for seed 1 alone does not release seed 1's run).
+            known = [seed, *seeds]
+            if rows_dir is not None:
+                known += [
+                    int(f.stem.rsplit("_s", 1)[1]) for f in Path(rows_dir).glob(f"{m}_s*.json")
+                ]
+            if checkpoints_dir is not None and seed == min(known):
                 dst = Path(checkpoints_dir) / f"{m}.pt"
                 if dst.exists():  # e.g. the shipped D and its committed evaluation: kept
                     print(f"kept {dst} (delete it to replace it with this run's)")
