@@ -155,3 +155,39 @@ def test_windows_are_the_demo_ticks_they_name(demos):
         ds.batch([0], starts=[16], length=6)  # 16 + 6 > 20 ticks
     with pytest.raises(ValueError, match="one start per index"):
         ds.batch([0, 1], starts=[0], length=6)
+
+
+def test_own_joint_labels_replace_the_next_joints_as_targets(demos, tmp_path):
+    """A demo with ``joints_target`` (a blended rollout) is trained toward those labels; the
+    others toward their own joints. Checked against the combined loss given the labels by hand."""
+    from tiny import TINY
+
+    from zipdpl.losses import combined_loss
+    from zipdpl.model import DeepPredictiveModel, get_variant
+    from zipdpl.train import batch_loss
+
+    files = find_demos(demos)[:2]
+    d = load_demo(files[1])
+    d["joints_target"] = d["joints"].copy()
+    d["joints_target"][1:, :7] += 0.01  # rad: labels 10 mrad off the measured joints
+    save_demo(tmp_path / files[1].name, **d)
+    plain = DemoDataset(files)
+    assert not plain.has_joints_target and "joints_target" not in plain.batch([0, 1])
+    ds = DemoDataset([files[0], tmp_path / files[1].name], bounds=plain.bounds)
+    b = ds.batch([0, 1])
+    np.testing.assert_array_equal(b["joints_target"][0].numpy(), b["joints"][0].numpy())
+    want = ds.bounds.scale_joints(d["joints_target"]).clamp(0, 1).numpy()
+    np.testing.assert_allclose(b["joints_target"][1].numpy(), want, atol=1e-6)
+    assert not np.allclose(b["joints_target"][1].numpy(), b["joints"][1].numpy(), atol=1e-3)
+    w = ds.batch([1, 0], starts=[2, 5], length=6)
+    np.testing.assert_allclose(w["joints_target"][0].numpy(), want[2:8], atol=1e-6)
+
+    torch.manual_seed(0)
+    model = DeepPredictiveModel(get_variant("D", **TINY)).eval()
+    with torch.no_grad():
+        got = float(batch_loss(model, b, b, alpha=0.1).joints)
+        out = model(b["image"], b["tactile"], b["joints"])
+        labels = combined_loss(out, b["image"], b["tactile"], b["joints_target"], 0.1, model.smt)
+        nexts = combined_loss(out, b["image"], b["tactile"], b["joints"], 0.1, model.smt)
+    assert got == pytest.approx(float(labels.joints), rel=1e-6)
+    assert got != pytest.approx(float(nexts.joints), rel=1e-5)  # (an untrained model: close)

@@ -4,6 +4,7 @@ Commands:
   bench model    speed of the model blocks (docs/model.md)
   bench sim      speed of the simulator (docs/simulation.md)
   collect        record scripted demonstrations (docs/simulation.md)
+  blend          rollouts of a trained policy that the expert corrects (zipdpl/blend.py)
   train          train a model on demonstrations (zipdpl/train.py)
   evaluate       closed-loop trials: the paper's Tables I and II (zipdpl/evaluate.py)
   reproduce      the ablation A-E: Tables I and II in docs/results.md (zipdpl/reproduce.py)
@@ -23,6 +24,8 @@ def main(argv=None) -> int:
         from zipdpl.bench import main as run
     elif command == "collect":
         from zipdpl.sim.collect import main as run
+    elif command == "blend":
+        from zipdpl.blend import main as run
     elif command == "train":
         from zipdpl.train import main as run
     elif command == "evaluate":
@@ -33,7 +36,7 @@ def main(argv=None) -> int:
         from zipdpl.demo import main as run
     else:
         print(
-            f"zipdpl: unknown command {command!r}; expected one of: bench, collect, train, "
+            f"zipdpl: unknown command {command!r}; expected one of: bench, collect, blend, train, "
             "evaluate, reproduce, demo",
             file=sys.stderr,
         )

@@ -11,6 +11,10 @@ A demo holds T ticks (T = 200: 10 s at 20 Hz, the paper's sequences) of
 - ``joints``   (T, 8) float32: 7 arm angles (rad), gripper opening (m)
 - ``action``   (T, 8) float32: the joint targets sent at each tick (after the last tick: repeated)
 - ``load``     (T,) float32, N; ``progress`` (T,) float32
+- optional, ``joints_target`` (T, 8) float32: the joints the model is trained to predict at each
+  tick (entry t + 1 is the label of the prediction made at t). Absent, the label is ``joints``
+  itself, the next measured joints (the paper's next-step prediction). Blended rollouts
+  (zipdpl/blend.py) store the scripted expert's plan there.
 - scalars: ``bag_state`` (str), ``seed`` (int), ``success`` (bool), ``final_progress`` (float),
   ``scene_version`` (str)
 
@@ -36,6 +40,8 @@ ARRAY_FIELDS = {
     "load": ((None,), np.float32),
     "progress": ((None,), np.float32),
 }
+#: fields a demo may hold; when present they are checked like ``ARRAY_FIELDS``
+OPTIONAL_ARRAY_FIELDS = {"joints_target": ((None, 8), np.float32)}
 SCALAR_FIELDS = {
     "bag_state": str,
     "seed": int,
@@ -83,7 +89,8 @@ def _check(fields: dict, path: Path):
     if missing:
         raise ValueError(f"{path}: missing field(s) {missing}")
     t = None
-    for k, (shape, dtype) in ARRAY_FIELDS.items():
+    present = {k: v for k, v in OPTIONAL_ARRAY_FIELDS.items() if k in fields}
+    for k, (shape, dtype) in {**ARRAY_FIELDS, **present}.items():
         a = np.asarray(fields[k])
         if a.dtype != dtype:
             raise ValueError(f"{path}: field {k!r} has dtype {a.dtype}, expected {np.dtype(dtype)}")
@@ -294,6 +301,12 @@ class DemoDataset(torch.utils.data.Dataset):
         self._image = torch.from_numpy(np.stack([d["image"] for d in demos]))  # (N,T,H,W,3) u8
         self._tactile = self.bounds.scale_tactile(np.stack([d["tactile"] for d in demos]))
         self._joints = self.bounds.scale_joints(np.stack([d["joints"] for d in demos]))
+        # the labels of the joint predictions, where a demo has its own (blended rollouts)
+        self.has_joints_target = any("joints_target" in d for d in demos)
+        if self.has_joints_target:
+            self._joints_target = self.bounds.scale_joints(
+                np.stack([d.get("joints_target", d["joints"]) for d in demos])
+            )
         # what the demos commanded beyond what the joints then reached: the mean of
         # action_t - joints_{t+1}, per joint (rad, m). ~0 for the stiff arm servos; about -3 mm
         # for the gripper, commanded shut (0) while its fingers stop on the 3 mm puller.
@@ -309,13 +322,15 @@ class DemoDataset(torch.utils.data.Dataset):
     def batch(self, indices, starts=None, length: int | None = None) -> dict:
         """Sequences ``indices`` stacked: image (B, T, 3, H, W), tactile (B, T, 6, 4, 4), joints
         (B, T, 8), all float32 in [0, 1] (tactile and joints of a validation set may stray beyond
-        it slightly; they are clipped).
+        it slightly; they are clipped). Where the demos carry their own labels (``joints_target``,
+        blended rollouts), ``joints_target`` (B, T, 8) too.
 
         With ``starts`` (B ints) and ``length`` L: the windows t = start .. start+L-1 of those
         sequences instead, (B, L, ...) (the trainer's ``window``)."""
         idx = torch.as_tensor(indices, dtype=torch.long)
         if starts is None:
             image, tactile, joints = self._image[idx], self._tactile[idx], self._joints[idx]
+            target = self._joints_target[idx] if self.has_joints_target else None
         else:
             t = self.length
             starts = torch.as_tensor(starts, dtype=torch.long)
@@ -330,12 +345,16 @@ class DemoDataset(torch.utils.data.Dataset):
             rows = idx[:, None]
             image, tactile = self._image[rows, ticks], self._tactile[rows, ticks]
             joints = self._joints[rows, ticks]
+            target = self._joints_target[rows, ticks] if self.has_joints_target else None
         image = image.permute(0, 1, 4, 2, 3).float().div_(255.0)
-        return {
+        out = {
             "image": image.contiguous(),
             "tactile": tactile.clamp(0, 1),
             "joints": joints.clamp(0, 1),
         }
+        if target is not None:  # (B, T, 8): the labels, where they are not the next joints
+            out["joints_target"] = target.clamp(0, 1)
+        return out
 
     @property
     def length(self) -> int:

@@ -261,14 +261,15 @@ def batch_loss(
 ):
     """The combined loss g of one batch: the model run over ``inputs`` (image, tactile, joints,
     as ``DemoDataset.batch`` gives them; ``feedback`` as in ``TrainConfig``), its predictions
-    compared with ``targets``."""
+    compared with ``targets`` (the joint predictions with ``targets["joints_target"]`` where the
+    demos carry their own labels, zipdpl/blend.py; else with the next joints)."""
     tactile = inputs["tactile"] if model.cfg.use_tactile else None
     out = model(inputs["image"], tactile, inputs["joints"], feedback=feedback)
     return combined_loss(
         out,
         targets["image"],
         targets["tactile"],
-        targets["joints"],
+        targets.get("joints_target", targets["joints"]),
         alpha,
         smt=getattr(model, "smt", None),
         joints_weight=joints_weight,

@@ -40,6 +40,20 @@ def test_round_trip(tmp_path):
     assert [f.name for f in (tmp_path / "a").iterdir()] == ["demo.npz"]  # no temp file left
 
 
+def test_optional_joint_labels_round_trip_and_are_checked(tmp_path):
+    d = fake_demo()
+    d["joints_target"] = d["joints"] + 1.0
+    out = load_demo(save_demo(tmp_path / "demo.npz", **d))
+    np.testing.assert_array_equal(out["joints_target"], d["joints_target"])
+    assert "joints_target" not in load_demo(save_demo(tmp_path / "plain.npz", **fake_demo()))
+    d["joints_target"] = np.zeros((4, 8), np.float32)
+    with pytest.raises(ValueError, match="'joints_target' has 4 ticks"):
+        save_demo(tmp_path / "bad.npz", **d)
+    d["joints_target"] = np.zeros((5, 7), np.float32)
+    with pytest.raises(ValueError, match=r"'joints_target' has shape \(5, 7\)"):
+        save_demo(tmp_path / "bad.npz", **d)
+
+
 def test_interrupted_write_leaves_no_file(tmp_path, monkeypatch):
     def boom(*a, **k):
         raise KeyboardInterrupt

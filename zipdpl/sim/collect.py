@@ -30,11 +30,17 @@ def record_demo(env: UnzipEnv, seed: int, bag_state: str) -> dict | None:
     r = run_episode(env, ScriptedExpert(env), seed, bag_state, record=True)
     if not r["success"]:
         return None
-    f = r["frames"]
-    f["action"].append(f["action"][-1])  # the target after the last tick: hold still
+    return demo_fields(r)
+
+
+def demo_fields(r: dict) -> dict:
+    """The demo-file fields (zipdpl/data.py) of a recorded episode (``run_episode(...,
+    record=True)``), padded to 200 ticks by holding the last frame."""
+    f = dict(r["frames"])
+    f["action"] = f["action"] + f["action"][-1:]  # the target after the last tick: hold still
     fields = {k: np.asarray(v) for k, v in f.items()}
     n = len(fields["image"])
-    if n < EPISODE_TICKS:  # ended early (success): hold the final frame
+    if n < EPISODE_TICKS:  # ended early (success, or a cut): hold the final frame
         pad = EPISODE_TICKS - n
         fields = {k: np.concatenate([v, np.repeat(v[-1:], pad, axis=0)]) for k, v in fields.items()}
     fields = {k: v[:EPISODE_TICKS] for k, v in fields.items()}
@@ -45,9 +51,9 @@ def record_demo(env: UnzipEnv, seed: int, bag_state: str) -> dict | None:
         "action": fields["action"].astype(np.float32),
         "load": fields["load"].astype(np.float32),
         "progress": fields["progress"].astype(np.float32),
-        "bag_state": bag_state,
-        "seed": int(seed),
-        "success": True,
+        "bag_state": r["bag_state"],
+        "seed": int(r["seed"]),
+        "success": bool(r["success"]),
         "final_progress": float(r["progress"]),
         "scene_version": SCENE_VERSION,
     }

@@ -55,7 +55,9 @@ class ScriptedExpert:
     """Privileged scripted controller for ``UnzipEnv``; ``act()`` gives the next (8,) action.
 
     Like every policy here it accepts ``act(obs)``; it ignores the observation (it reads the
-    simulator's privileged state instead)."""
+    simulator's privileged state instead). After ``act()``, ``q_cmd`` holds the (7,) arm joints
+    of its plan for the next tick, before the velocity feed-forward (zipdpl/blend.py labels with
+    them)."""
 
     def __init__(self, env, pull_speed: float = PULL_SPEED):
         self.env = env
