@@ -128,9 +128,17 @@ def test_command_writes_demos(ckpt, tmp_path, capsys):
     assert [f.name for f in files] == ["blend_000_i_seed3000.npz", "blend_001_ii_seed3001.npz"]
     d = load_demo(files[1])
     assert d["seed"] == 3001 and d["bag_state"] == "ii" and d["joints"].shape == (200, 8)
+    assert d["joints_target"].shape == (200, 8)  # the expert's labels, by default
     assert "wrote 2 rollouts" in capsys.readouterr().out
+    plain = tmp_path / "plain"
+    blend_main(["--checkpoint", str(ckpt), "--beta", "1", "--n", "1", "--labels", "executed",
+                "--out", str(plain)])  # fmt: skip
+    assert "joints_target" not in load_demo(next(plain.glob("*.npz")))
+    capsys.readouterr()
     with pytest.raises(ValueError, match="n: expected"):
         collect_blended(ckpt, 0, out, 3000, 0.5)
+    with pytest.raises(ValueError, match="labels: expected"):
+        collect_blended(ckpt, 1, out, 3000, 0.5, labels="mine")
     with pytest.raises(SystemExit):
         blend_main(["--checkpoint", str(ckpt), "--beta", "2", "--out", str(out)])
     assert "beta" in capsys.readouterr().err

@@ -45,14 +45,25 @@ from zipdpl.sim.collect import demo_fields
 from zipdpl.sim.env import UnzipEnv
 from zipdpl.sim.expert import ScriptedExpert, run_episode
 
+LABELS = ("expert", "executed")
+
+
+def _check_beta(beta):
+    if isinstance(beta, bool) or not isinstance(beta, int | float) or not 0.0 <= beta <= 1.0:
+        raise ValueError(f"beta: expected the expert's share, a number in [0, 1], got {beta!r}")
+
+
+def _check_labels(labels):
+    if labels not in LABELS:
+        raise ValueError(f"labels: expected one of {LABELS}, got {labels!r}")
+
 
 class Blend:
     """``act(obs)`` = (1 - beta) * policy.act(obs) + beta * expert.act(obs); both step every tick
     (each keeps its own state: the LSTM's, the expert's plan)."""
 
     def __init__(self, policy, expert, beta: float):
-        if isinstance(beta, bool) or not isinstance(beta, int | float) or not 0.0 <= beta <= 1.0:
-            raise ValueError(f"beta: expected the expert's share, a number in [0, 1], got {beta!r}")
+        _check_beta(beta)
         self.policy, self.expert, self.beta = policy, expert, float(beta)
         self.plans: list[np.ndarray] = []  # per tick: (7,) the expert's planned arm joints
 
@@ -70,17 +81,13 @@ class Blend:
         return ((1.0 - self.beta) * a_policy + self.beta * a_expert).astype(np.float32)
 
 
-LABELS = ("expert", "executed")
-
-
 def blended_rollout(
     env: UnzipEnv, policy, seed: int, bag_state: str, beta: float, labels: str = "expert"
 ) -> dict:
     """One blended trial; returns ``run_episode``'s summary with ``demo`` (the demo-file fields,
     with the expert's labels unless ``labels="executed"``) added, or ``demo`` None where the
     puller was dropped."""
-    if labels not in LABELS:
-        raise ValueError(f"labels: expected one of {LABELS}, got {labels!r}")
+    _check_labels(labels)
     blend = Blend(policy, ScriptedExpert(env), beta)
     r = run_episode(env, blend, seed, bag_state, record=True)
     r["demo"] = None
@@ -109,9 +116,8 @@ def collect_blended(
     (``path`` None for a dropped one, which is not written)."""
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ValueError(f"n: expected a number of rollouts >= 1, got {n!r}")
-    Blend(None, None, beta)  # check beta before any work
-    if labels not in LABELS:
-        raise ValueError(f"labels: expected one of {LABELS}, got {labels!r}")
+    _check_beta(beta)  # before any work
+    _check_labels(labels)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     policy = Policy.from_checkpoint(checkpoint, keep_history=False)

@@ -40,7 +40,7 @@ def demo_fields(r: dict) -> dict:
     f["action"] = f["action"] + f["action"][-1:]  # the target after the last tick: hold still
     fields = {k: np.asarray(v) for k, v in f.items()}
     n = len(fields["image"])
-    if n < EPISODE_TICKS:  # ended early (success, or a cut): hold the final frame
+    if n < EPISODE_TICKS:  # ended early (success): hold the final frame
         pad = EPISODE_TICKS - n
         fields = {k: np.concatenate([v, np.repeat(v[-1:], pad, axis=0)]) for k, v in fields.items()}
     fields = {k: v[:EPISODE_TICKS] for k, v in fields.items()}
