@@ -5,6 +5,7 @@ Commands:
   bench sim      speed of the simulator (docs/simulation.md)
   collect        record scripted demonstrations (docs/simulation.md)
   blend          rollouts of a trained policy that the expert corrects (zipdpl/blend.py)
+  dart           noisy demonstrations that the expert corrects (zipdpl/dart.py)
   train          train a model on demonstrations (zipdpl/train.py)
   evaluate       closed-loop trials: the paper's Tables I and II (zipdpl/evaluate.py)
   reproduce      the ablation A-E: Tables I and II in docs/results.md (zipdpl/reproduce.py)
@@ -26,6 +27,8 @@ def main(argv=None) -> int:
         from zipdpl.sim.collect import main as run
     elif command == "blend":
         from zipdpl.blend import main as run
+    elif command == "dart":
+        from zipdpl.dart import main as run
     elif command == "train":
         from zipdpl.train import main as run
     elif command == "evaluate":
@@ -36,8 +39,8 @@ def main(argv=None) -> int:
         from zipdpl.demo import main as run
     else:
         print(
-            f"zipdpl: unknown command {command!r}; expected one of: bench, collect, blend, train, "
-            "evaluate, reproduce, demo",
+            f"zipdpl: unknown command {command!r}; expected one of: bench, collect, blend, dart, "
+            "train, evaluate, reproduce, demo",
             file=sys.stderr,
         )
         return 2

@@ -1,0 +1,127 @@
+"""Noisy demonstrations that the expert corrects (DART): small errors, and the way back from them.
+
+Not in the paper: a remedy for what docs/results.md found. The 36 demonstrations come from a
+scripted expert that never errs, so the trained model never sees how to come back from a small
+error of its own. DART (Laskey, Lee, Fox, Dragan and Goldberg, "DART: Noise injection for robust
+imitation learning", CoRL 2017) injects noise into the demonstrator's commands while it
+demonstrates, and labels each state with what the demonstrator would do there. Here:
+
+    a_t = expert_t + n_t,   n_t ~ N(0, noise^2) on each of the 7 arm joints      (8,) rad / m
+
+is sent to the robot (the gripper's target as the expert's), and the demo's ``joints_target`` at
+t + 1 holds the expert's plan for tick t: its inverse kinematics for the path, before its velocity
+feed-forward, which aims back at the path from wherever the noise pushed the hand. Training on
+such demos (``python -m zipdpl train --data`` a folder holding them) therefore learns corrections
+as large as the noise, on states just off the expert's path. Unlike DAgger (zipdpl/blend.py) it
+needs no trained policy, and the corrections stay small.
+
+    python -m zipdpl dart --noise 0.002 --n 36 --seed 4000 --out data/dart
+
+Bag states in equal shares (i, ii, iii, ...), rollout k on seed ``seed + k``, its noise drawn
+from a generator seeded with ``seed + k``. A rollout that drops the puller is not kept; the others
+are, opened or timed out, padded to 200 ticks. The expert tolerates about 2 mrad of such noise
+and fails most trials at 5 mrad (docs/results.md, ``python -m zipdpl.sim.report --noise``).
+
+It is a blended rollout (zipdpl/blend.py) with beta 0 whose "policy" is the noisy expert: the
+robot gets the noisy commands, and the blend's own expert, which sees the same states, gives the
+labels.
+"""
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from zipdpl.blend import blended_rollout
+from zipdpl.data import save_demo
+from zipdpl.sim.bag_states import BAG_STATES
+from zipdpl.sim.env import UnzipEnv
+from zipdpl.sim.expert import ScriptedExpert
+
+
+def _check_noise(noise):
+    if (
+        isinstance(noise, bool)
+        or not isinstance(noise, int | float)
+        or not math.isfinite(noise)
+        or noise < 0
+    ):
+        raise ValueError(f"noise: expected a std in rad, a number >= 0, got {noise!r}")
+
+
+class NoisyExpert:
+    """The scripted expert's commands with Gaussian noise of std ``noise`` rad added to its 7 arm
+    joint targets, drawn afresh each tick from a generator seeded with ``seed`` at ``reset()``."""
+
+    def __init__(self, env: UnzipEnv, noise: float, seed: int):
+        _check_noise(noise)
+        self.env, self.noise, self.seed = env, float(noise), seed
+        self.reset()
+
+    def reset(self):
+        self.expert = ScriptedExpert(self.env)
+        self.rng = np.random.default_rng(self.seed)
+
+    def act(self, obs) -> np.ndarray:
+        a = np.asarray(self.expert.act(obs), np.float32).copy()  # (8,)
+        a[:7] += self.rng.normal(0.0, self.noise, 7).astype(np.float32)  # n_t, arm only
+        return a
+
+
+def dart_rollout(env: UnzipEnv, seed: int, bag_state: str, noise: float) -> dict:
+    """One noisy demonstration; ``run_episode``'s summary with ``demo`` (the demo-file fields with
+    the expert's labels), or ``demo`` None where the puller was dropped."""
+    return blended_rollout(env, NoisyExpert(env, noise, seed), seed, bag_state, beta=0.0)
+
+
+def collect_dart(n: int, out, seed: int, noise: float, progress_bar: bool = True) -> list[dict]:
+    """``n`` noisy demonstrations into ``out``; returns their summaries (``path`` None for a
+    dropped one, which is not written)."""
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"n: expected a number of rollouts >= 1, got {n!r}")
+    _check_noise(noise)  # before any work
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    env = UnzipEnv()
+    rows = []
+    for k in tqdm(range(n), desc="noisy demos", disable=not progress_bar):
+        state, s = BAG_STATES[k % len(BAG_STATES)], seed + k
+        r = dart_rollout(env, s, state, noise)
+        demo = r.pop("demo")
+        r["path"] = None
+        if demo is not None:
+            r["path"] = str(save_demo(out / f"dart_{k:03d}_{state}_seed{s}.npz", **demo))
+        rows.append(r)
+    env.close()
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m zipdpl dart", description=__doc__.split("\n")[0])
+    p.add_argument("--noise", type=float, default=0.002, help="std of the arm noise, rad")
+    p.add_argument("--n", type=int, default=36, help="number of rollouts (bag states in turn)")
+    p.add_argument("--seed", type=int, default=4000, help="seed of the first rollout")
+    p.add_argument("--out", type=Path, default=Path("data/dart"), help="output folder")
+    a = p.parse_args(argv)
+    t = time.time()
+    try:
+        rows = collect_dart(a.n, a.out, a.seed, a.noise)
+    except ValueError as e:
+        p.error(str(e))
+    for state in BAG_STATES:
+        rs = [r for r in rows if r["bag_state"] == state]
+        print(
+            f"state ({state}): {sum(r['success'] for r in rs)} of {len(rs)} opened, "
+            f"{sum(r['dropped'] for r in rs)} dropped (not kept)"
+        )
+    kept = sum(r["path"] is not None for r in rows)
+    print(f"wrote {kept} noisy demos to {a.out} in {time.time() - t:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
