@@ -5,11 +5,11 @@ written here; dropped rollouts are not kept; the command and its errors."""
 import numpy as np
 import pytest
 
-from zipdpl.dart import NoisyExpert, collect_dart, dart_rollout
+from zipdpl.dart import collect_dart, dart_rollout
 from zipdpl.dart import main as dart_main
 from zipdpl.data import load_demo
 from zipdpl.sim.collect import record_demo
-from zipdpl.sim.expert import ScriptedExpert
+from zipdpl.sim.expert import NoisyCommands, ScriptedExpert
 
 
 def test_noise_zero_is_the_expert_demo(env):
@@ -66,15 +66,15 @@ def test_noise_and_labels(env):
     assert 0.0015 < np.std(demo["action"][:n, :7] - clean) < 0.0025
 
 
-class DroppingExpert(NoisyExpert):
-    def act(self, obs):
+class OpenHand(ScriptedExpert):
+    def act(self, obs=None):
         a = super().act(obs)
         a[7] = 0.08  # opens the hand: the puller falls out
         return a
 
 
 def test_a_dropped_rollout_is_not_kept(env, monkeypatch):
-    monkeypatch.setattr("zipdpl.dart.NoisyExpert", DroppingExpert)
+    monkeypatch.setattr("zipdpl.dart.ScriptedExpert", OpenHand)
     r = dart_rollout(env, 1000, "i", 0.001)
     assert r["dropped"] and r["demo"] is None
 
@@ -82,7 +82,7 @@ def test_a_dropped_rollout_is_not_kept(env, monkeypatch):
 @pytest.mark.parametrize("noise", [-0.001, float("nan"), float("inf"), True, "0.002"])
 def test_bad_noise(env, noise):
     with pytest.raises(ValueError, match="noise: expected"):
-        NoisyExpert(env, noise, 0)
+        NoisyCommands(ScriptedExpert(env), noise, 0)
 
 
 def test_command_writes_demos(tmp_path, capsys):
@@ -92,7 +92,7 @@ def test_command_writes_demos(tmp_path, capsys):
     assert [f.name for f in files] == ["dart_000_i_seed4000.npz", "dart_001_ii_seed4001.npz"]
     d = load_demo(files[1])
     assert d["seed"] == 4001 and d["bag_state"] == "ii" and d["joints_target"].shape == (200, 8)
-    assert "wrote 2 noisy demos" in capsys.readouterr().out
+    assert "wrote 2 rollouts" in capsys.readouterr().out
     with pytest.raises(ValueError, match="n: expected"):
         collect_dart(0, out, 4000, 0.002)
     with pytest.raises(ValueError, match="noise: expected"):

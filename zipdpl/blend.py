@@ -114,25 +114,48 @@ def collect_blended(
 ) -> list[dict]:
     """``n`` blended rollouts of ``checkpoint``'s policy into ``out``; returns their summaries
     (``path`` None for a dropped one, which is not written)."""
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise ValueError(f"n: expected a number of rollouts >= 1, got {n!r}")
     _check_beta(beta)  # before any work
     _check_labels(labels)
+    policy = Policy.from_checkpoint(checkpoint, keep_history=False)
+
+    def rollout(env, s, state):
+        return blended_rollout(env, policy, s, state, beta, labels)
+
+    return save_rollouts(rollout, n, out, seed, "blend", progress_bar)
+
+
+def save_rollouts(rollout, n: int, out, seed: int, prefix: str, progress_bar: bool = True):
+    """Rollout k = ``rollout(env, seed + k, bag state k)`` for k < ``n``, bag states in turn; each
+    kept ``demo`` is written to ``out/{prefix}_{k:03d}_{state}_seed{seed + k}.npz``. Returns the
+    summaries, with ``path`` (None for a dropped rollout)."""
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"n: expected a number of rollouts >= 1, got {n!r}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    policy = Policy.from_checkpoint(checkpoint, keep_history=False)
     env = UnzipEnv()
     rows = []
-    for k in tqdm(range(n), desc="blended rollouts", disable=not progress_bar):
+    for k in tqdm(range(n), desc=f"{prefix} rollouts", disable=not progress_bar):
         state, s = BAG_STATES[k % len(BAG_STATES)], seed + k
-        r = blended_rollout(env, policy, s, state, beta, labels)
+        r = rollout(env, s, state)
         demo = r.pop("demo")
         r["path"] = None
         if demo is not None:
-            r["path"] = str(save_demo(out / f"blend_{k:03d}_{state}_seed{s}.npz", **demo))
+            r["path"] = str(save_demo(out / f"{prefix}_{k:03d}_{state}_seed{s}.npz", **demo))
         rows.append(r)
     env.close()
     return rows
+
+
+def print_summary(rows: list[dict], out, t0: float):
+    """Per bag state: opened and dropped; then how many were written where, and the time."""
+    for state in BAG_STATES:
+        rs = [r for r in rows if r["bag_state"] == state]
+        print(
+            f"state ({state}): {sum(r['success'] for r in rs)} of {len(rs)} opened, "
+            f"{sum(r['dropped'] for r in rs)} dropped (not kept)"
+        )
+    kept = sum(r["path"] is not None for r in rows)
+    print(f"wrote {kept} rollouts to {out} in {time.time() - t0:.0f} s")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -154,14 +177,7 @@ def main(argv: list[str] | None = None) -> int:
         rows = collect_blended(a.checkpoint, a.n, a.out, a.seed, a.beta, a.labels)
     except ValueError as e:
         p.error(str(e))
-    for state in BAG_STATES:
-        rs = [r for r in rows if r["bag_state"] == state]
-        print(
-            f"state ({state}): {sum(r['success'] for r in rs)} of {len(rs)} opened, "
-            f"{sum(r['dropped'] for r in rs)} dropped (not kept)"
-        )
-    kept = sum(r["path"] is not None for r in rows)
-    print(f"wrote {kept} rollouts to {a.out} in {time.time() - t:.0f} s")
+    print_summary(rows, a.out, t)
     return 0
 
 

@@ -28,76 +28,28 @@ labels.
 """
 
 import argparse
-import math
 import sys
 import time
+from functools import partial
 from pathlib import Path
 
-import numpy as np
-from tqdm import tqdm
-
-from zipdpl.blend import blended_rollout
-from zipdpl.data import save_demo
-from zipdpl.sim.bag_states import BAG_STATES
+from zipdpl.blend import blended_rollout, print_summary, save_rollouts
 from zipdpl.sim.env import UnzipEnv
-from zipdpl.sim.expert import ScriptedExpert
-
-
-def _check_noise(noise):
-    if (
-        isinstance(noise, bool)
-        or not isinstance(noise, int | float)
-        or not math.isfinite(noise)
-        or noise < 0
-    ):
-        raise ValueError(f"noise: expected a std in rad, a number >= 0, got {noise!r}")
-
-
-class NoisyExpert:
-    """The scripted expert's commands with Gaussian noise of std ``noise`` rad added to its 7 arm
-    joint targets, drawn afresh each tick from a generator seeded with ``seed`` at ``reset()``."""
-
-    def __init__(self, env: UnzipEnv, noise: float, seed: int):
-        _check_noise(noise)
-        self.env, self.noise, self.seed = env, float(noise), seed
-        self.reset()
-
-    def reset(self):
-        self.expert = ScriptedExpert(self.env)
-        self.rng = np.random.default_rng(self.seed)
-
-    def act(self, obs) -> np.ndarray:
-        a = np.asarray(self.expert.act(obs), np.float32).copy()  # (8,)
-        a[:7] += self.rng.normal(0.0, self.noise, 7).astype(np.float32)  # n_t, arm only
-        return a
+from zipdpl.sim.expert import NoisyCommands, ScriptedExpert, check_noise
 
 
 def dart_rollout(env: UnzipEnv, seed: int, bag_state: str, noise: float) -> dict:
     """One noisy demonstration; ``run_episode``'s summary with ``demo`` (the demo-file fields with
     the expert's labels), or ``demo`` None where the puller was dropped."""
-    return blended_rollout(env, NoisyExpert(env, noise, seed), seed, bag_state, beta=0.0)
+    noisy = NoisyCommands(ScriptedExpert(env), noise, seed)  # n_t, arm only, seeded per rollout
+    return blended_rollout(env, noisy, seed, bag_state, beta=0.0)
 
 
 def collect_dart(n: int, out, seed: int, noise: float, progress_bar: bool = True) -> list[dict]:
     """``n`` noisy demonstrations into ``out``; returns their summaries (``path`` None for a
     dropped one, which is not written)."""
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise ValueError(f"n: expected a number of rollouts >= 1, got {n!r}")
-    _check_noise(noise)  # before any work
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    env = UnzipEnv()
-    rows = []
-    for k in tqdm(range(n), desc="noisy demos", disable=not progress_bar):
-        state, s = BAG_STATES[k % len(BAG_STATES)], seed + k
-        r = dart_rollout(env, s, state, noise)
-        demo = r.pop("demo")
-        r["path"] = None
-        if demo is not None:
-            r["path"] = str(save_demo(out / f"dart_{k:03d}_{state}_seed{s}.npz", **demo))
-        rows.append(r)
-    env.close()
-    return rows
+    check_noise(noise)  # before any work
+    return save_rollouts(partial(dart_rollout, noise=noise), n, out, seed, "dart", progress_bar)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -112,14 +64,7 @@ def main(argv: list[str] | None = None) -> int:
         rows = collect_dart(a.n, a.out, a.seed, a.noise)
     except ValueError as e:
         p.error(str(e))
-    for state in BAG_STATES:
-        rs = [r for r in rows if r["bag_state"] == state]
-        print(
-            f"state ({state}): {sum(r['success'] for r in rs)} of {len(rs)} opened, "
-            f"{sum(r['dropped'] for r in rs)} dropped (not kept)"
-        )
-    kept = sum(r["path"] is not None for r in rows)
-    print(f"wrote {kept} noisy demos to {a.out} in {time.time() - t:.0f} s")
+    print_summary(rows, a.out, t)
     return 0
 
 

@@ -40,8 +40,7 @@ def test_open_loop_replay_of_a_state_i_demo_fails_in_ii_and_iii(env):
 
 
 def test_noisy_commands_add_noise_to_the_arm_only(env):
-    from zipdpl.sim.expert import ScriptedExpert
-    from zipdpl.sim.report import NoisyCommands
+    from zipdpl.sim.expert import NoisyCommands, ScriptedExpert
 
     obs, _ = env.reset(seed=0, options={"bag_state": "i"})
     clean = ScriptedExpert(env)
@@ -49,5 +48,5 @@ def test_noisy_commands_add_noise_to_the_arm_only(env):
     env.reset(seed=0, options={"bag_state": "i"})
     got = NoisyCommands(ScriptedExpert(env), 0.01, seed=3).act(obs)
     drawn = np.random.default_rng(3).normal(0.0, 0.01, 7)  # the same draw, by hand
-    np.testing.assert_allclose(got[:7] - want[:7], drawn, atol=1e-9)
-    assert got[7] == want[7]
+    np.testing.assert_allclose(got[:7] - want[:7], drawn, atol=1e-6)  # float32 commands
+    assert got[7] == want[7] and got.dtype == np.float32

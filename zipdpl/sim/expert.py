@@ -178,6 +178,37 @@ class StraightPull(ScriptedExpert):
         return self._send(self.ik.solve(self.q_cmd, tcp_pos, tcp_rot, iters=8))
 
 
+def check_noise(noise):
+    """A std of noise in rad must be a finite number >= 0."""
+    if (
+        isinstance(noise, bool)
+        or not isinstance(noise, int | float)
+        or not np.isfinite(noise)
+        or noise < 0
+    ):
+        raise ValueError(f"noise: expected a std in rad, a number >= 0, got {noise!r}")
+
+
+class NoisyCommands:
+    """``policy``'s arm joint targets plus Gaussian noise of std ``noise`` rad, drawn afresh each
+    tick from a generator seeded with ``seed``; the gripper target is left as it is. Used by the
+    noise study (zipdpl/sim/report.py) and for noisy demonstrations (zipdpl/dart.py)."""
+
+    def __init__(self, policy, noise: float, seed: int):
+        check_noise(noise)
+        self.policy, self.noise = policy, float(noise)
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self):
+        if hasattr(self.policy, "reset"):
+            self.policy.reset()
+
+    def act(self, obs) -> np.ndarray:
+        a = np.array(self.policy.act(obs), dtype=np.float32)  # (8,)
+        a[:7] += self.rng.normal(0.0, self.noise, 7).astype(np.float32)  # the arm only
+        return a
+
+
 def run_episode(
     env, policy, seed: int, bag_state: str, record: bool = False, max_ticks: int | None = None
 ) -> dict:

@@ -27,7 +27,7 @@ import time
 import numpy as np
 
 from zipdpl.sim.env import UnzipEnv
-from zipdpl.sim.expert import ScriptedExpert, StraightPull, run_episode
+from zipdpl.sim.expert import NoisyCommands, ScriptedExpert, StraightPull, run_episode
 
 REPLAY_DEMO_SEED = (
     1000  # the state-(i) demonstration that is replayed (seed outside the test ranges)
@@ -106,24 +106,6 @@ def state_i_demo(env, seed: int = REPLAY_DEMO_SEED):
 
 def replay(env, actions, bag_state: str, seeds) -> list[dict]:
     return [run_episode(env, Replay(env, actions), s, bag_state) for s in seeds]
-
-
-class NoisyCommands:
-    """``policy``'s arm joint targets plus Gaussian noise of ``std`` rad, drawn afresh each tick
-    from a generator seeded with ``seed``; the gripper target is left as it is."""
-
-    def __init__(self, policy, std: float, seed: int):
-        self.policy, self.std = policy, float(std)
-        self.rng = np.random.default_rng(seed)
-
-    def reset(self):
-        if hasattr(self.policy, "reset"):
-            self.policy.reset()
-
-    def act(self, obs):
-        a = np.array(self.policy.act(obs), dtype=np.float64)
-        a[:7] += self.rng.normal(0.0, self.std, 7)
-        return a
 
 
 def noise_tolerance(env, stds, bag_state: str, seeds) -> dict:
