@@ -43,7 +43,8 @@ bench: $(STAMP)
 reproduce: $(STAMP)
 	MUJOCO_GL=egl $(PY) -m zipdpl reproduce
 
-# The main job: the shipped model D unzips the bag in each bag state; files in out/demo/.
+# The main job: the shipped model D tries each bag state once, beside the scripted expert;
+# files in out/demo/.
 demo: $(STAMP)
 	MUJOCO_GL=egl $(PY) -m zipdpl demo
 

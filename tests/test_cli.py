@@ -2,6 +2,8 @@
 
 import json
 
+import pytest
+
 from zipdpl.__main__ import main
 
 
@@ -19,3 +21,19 @@ def test_bench_model_runs_and_reports(tmp_path, capsys):
 def test_unknown_command(capsys):
     assert main(["frobnicate"]) == 2
     assert "unknown command 'frobnicate'" in capsys.readouterr().err
+
+
+def test_help_lists_the_core_then_the_research_commands(capsys):
+    assert main(["--help"]) == 0
+    core, research = capsys.readouterr().out.split("\nresearch")
+    for command in ("bench", "collect", "train", "evaluate", "reproduce", "demo"):
+        assert f"\n  {command} " in core
+    for command in ("blend", "dart", "noise"):
+        assert f"\n  {command} " in research and command not in core
+
+
+@pytest.mark.parametrize("command", ["blend", "dart", "noise"])
+def test_research_commands_dispatch(command, capsys):
+    with pytest.raises(SystemExit) as e:
+        main([command, "--help"])
+    assert e.value.code == 0 and f"usage: python -m zipdpl {command}" in capsys.readouterr().out

@@ -186,3 +186,41 @@ def test_only_the_paper_setting_writes_the_committed_results(monkeypatch, demos,
     assert rep.DEFAULT_DOC.read_text() == docs
     assert rep.destinations("paper")["rows_dir"] == rep.DEFAULT_ROWS
     assert rep.destinations("paper")["doc"] == rep.DEFAULT_DOC
+
+
+def test_run_folders_hold_the_setting_and_every_change():
+    from zipdpl.experiment import SAMPLE_DEMOS, run_name
+
+    d = "data/demos"
+    names = {
+        run_name("D+num_points=8", "class", 0, d, {}),
+        run_name("D+num_points=8", "fast", 0, d, {}),
+        run_name("D+num_points=8", "paper", 0, d, {}),
+        run_name("D+num_points=8", "paper", 0, d, {"epochs": 450}),
+        run_name("D+num_points=8", "paper", 1, d, {}),
+        run_name("D+num_points=8", "paper", 0, str(SAMPLE_DEMOS), {}),
+    }
+    assert len(names) == 6  # a fast run never lands in the folder of a paper run
+    assert run_name("D+num_points=8", "class", 0, d, {}) == "D+num_points=8_class_s0"
+    assert run_name("B", "paper", 1, d, {"epochs": 450}) == "B_paper+epochs=450_s1"
+    assert run_name("B", "class", 0, str(SAMPLE_DEMOS), {}) == "B_class+data=sample_s0"
+
+
+def test_without_collected_demos_the_sample_demos_are_used(tmp_path, monkeypatch, capsys):
+    from zipdpl.experiment import SAMPLE_DEMOS, default_demos
+
+    monkeypatch.chdir(tmp_path)  # a fresh clone's view: no data/demos/
+    assert default_demos() == str(SAMPLE_DEMOS)
+    out = capsys.readouterr().out
+    assert "python -m zipdpl collect --n 36" in out and "12 sample demos" in out
+    (tmp_path / "data" / "demos").mkdir(parents=True)
+    (tmp_path / "data" / "demos" / "demo_000_i_seed0.npz").write_bytes(b"")
+    assert default_demos() == "data/demos"  # collected demos win
+    assert default_demos("elsewhere") == "elsewhere"  # and a folder given wins over both
+
+
+def test_the_progress_bar_names_the_variant():
+    from zipdpl.train import TrainConfig
+
+    assert TrainConfig(variant="D", overrides={"num_points": 8}).name() == "D+num_points=8"
+    assert TrainConfig(variant="B").name() == "B"

@@ -87,63 +87,6 @@ def test_step_reproduces_forward(variant):
         torch.testing.assert_close(state[0], full.state[0], atol=1e-5, rtol=0)
 
 
-@pytest.mark.parametrize("variant", "ACD")
-@pytest.mark.parametrize("feedback", [0.4, 1.0])
-def test_feedback_is_a_closed_loop_of_steps(variant, feedback):
-    # forward(feedback=f) against a loop of step() that builds each joint input by hand:
-    # (1 - f) x the data + f x the previous step's prediction, from t = 1 on.
-    torch.manual_seed(2)
-    cfg = small(variant)
-    model = DeepPredictiveModel(cfg).eval()
-    image, tactile, joints = inputs(cfg, seed=2)
-    with torch.no_grad():
-        full = model(image, tactile, joints, feedback=feedback)
-        state, prev = None, None
-        for t in range(T):
-            j = joints[:, t] if t == 0 else (1 - feedback) * joints[:, t] + feedback * prev
-            o = model.step(image[:, t], tactile[:, t], j, state)
-            state, prev = o.state, o.joints
-            for name in ("joints", "image", "tactile", "joint_logits", "predicted_points"):
-                a, b = getattr(full, name), getattr(o, name)
-                if a is None:
-                    assert b is None
-                    continue
-                torch.testing.assert_close(b, a[:, t], atol=1e-5, rtol=0, msg=f"{name} at t={t}")
-        teacher = model(image, tactile, joints)
-    # and it is not teacher forcing in disguise
-    assert (teacher.joints[:, 2:] - full.joints[:, 2:]).abs().max() > 1e-4
-
-    # gradients flow through the fed-back predictions: the same as the loop of steps, and not
-    # those of a loop that detaches each prediction before feeding it back
-    def grads(loss):
-        model.zero_grad()
-        loss.backward()
-        return torch.cat([p.grad.reshape(-1) for p in model.joint_head.parameters()])
-
-    def loop(detach):
-        state, prev = None, None
-        for t in range(T):
-            j = joints[:, t]
-            if t > 0:
-                j = (1 - feedback) * j + feedback * (prev.detach() if detach else prev)
-            o = model.step(image[:, t], tactile[:, t], j, state)
-            state, prev = o.state, o.joints
-        return prev.sum()
-
-    g_full = grads(model(image, tactile, joints, feedback=feedback).joints[:, -1].sum())
-    torch.testing.assert_close(g_full, grads(loop(detach=False)), atol=1e-5, rtol=1e-4)
-    assert (g_full - grads(loop(detach=True))).abs().max() > 1e-6
-
-
-def test_feedback_checked():
-    cfg = small("D")
-    model = DeepPredictiveModel(cfg)
-    image, tactile, joints = inputs(cfg)
-    for bad in (1.5, -0.1, True, "0.5"):
-        with pytest.raises(ValueError, match="feedback"):
-            model(image, tactile, joints, feedback=bad)
-
-
 def test_state_matters():
     # The recurrent state is really carried: the same frame after a different history differs.
     torch.manual_seed(0)

@@ -2,17 +2,21 @@
 by hand), every variant, the evaluation at tiny size, and the demo command's files."""
 
 import json
+import re
 
 import numpy as np
 import pytest
 import torch
+from meshcat_html import animation_tracks, commands, is_rotation, static_transforms
 from tiny import make_tiny_demos, tiny_checkpoint
 
 from zipdpl import demo as demo_mod
+from zipdpl.checkpoint import load_checkpoint, model_from_checkpoint
+from zipdpl.demo import OUTCOME_TEXT
 from zipdpl.evaluate import evaluate, format_table, summarise
 from zipdpl.evaluate import main as evaluate_main
 from zipdpl.policy import Policy
-from zipdpl.train import load_checkpoint, model_from_checkpoint
+from zipdpl.sim.rollout import OUTCOMES
 
 
 @pytest.fixture(scope="module")
@@ -158,6 +162,22 @@ def test_demo_fast_writes_its_files(ckpts, tmp_path, capsys):
     assert sorted(trials) == ["i", "ii", "iii"] and all(t["ticks"] <= 20 for t in trials.values())
     out = capsys.readouterr().out
     assert "state (ii)" in out and str(tmp_path / "unzip.html") in out
+    # each trial says how it ended, and the expert's trial on the same bag is there beside it
+    expert = json.loads((tmp_path / "demo.json").read_text())["expert"]
+    for state in ("i", "ii", "iii"):
+        for who, t in (("model D", trials[state]), ("expert", expert[state])):
+            assert t["outcome"] in OUTCOMES
+            assert f"{who}:" in out and OUTCOME_TEXT[t["outcome"]] in out
+    # the animation shows the robot: every drawn node is a rotation of scale 1 before it plays,
+    # and every keyframe's quaternion is a unit one
+    cmds = commands(tmp_path / "unzip.html")
+    static = static_transforms(cmds)
+    tracks = animation_tracks(cmds)
+    geoms = [p for p in static if re.fullmatch(r"/meshcat/zipdpl/geom\d+", p)]
+    assert len(geoms) > 20
+    for p in geoms:
+        assert is_rotation(static[p][:3, :3]), p
+        assert np.allclose(np.linalg.norm(tracks[p][".quaternion"], axis=1), 1.0), p
 
 
 def test_warmup_holds_the_pose_then_sends_predictions(ckpts, env):
@@ -178,24 +198,20 @@ def test_warmup_holds_the_pose_then_sends_predictions(ckpts, env):
         Policy.from_checkpoint(ckpts["D"], warmup_ticks=-1)
 
 
-def test_smoothing_low_passes_the_arm_steps(ckpts, env):
-    beta = 0.75
-    smooth = Policy.from_checkpoint(ckpts["D"], warmup_ticks=2, smoothing=beta)
-    plain = Policy.from_checkpoint(ckpts["D"], warmup_ticks=2)
-    obs, _ = env.reset(seed=1003, options={"bag_state": "i"})
-    smooth.reset()
-    plain.reset()
-    s = np.zeros(7)
-    for t in range(6):
-        a, p = smooth.act(obs), plain.act(obs)  # the same model, the same observations
-        q = obs["joints"].astype(np.float64)
-        if t < 2:
-            np.testing.assert_array_equal(a, p)  # the warm-up is not smoothed
-        else:  # written out: s_t = beta s_{t-1} + (1 - beta) (prediction - joints), from s = 0
-            s = beta * s + (1 - beta) * (p[:7] - q[:7])
-            np.testing.assert_allclose(a[:7], q[:7] + s, atol=1e-5)
-            assert a[7] == p[7]  # the gripper's target is sent as predicted
-        obs = dict(obs, joints=obs["joints"] + 0.01 * (-1) ** t)  # new observations
-    for bad in (1.0, -0.1, True, "0.5"):
-        with pytest.raises(ValueError, match="smoothing"):
-            Policy.from_checkpoint(ckpts["D"], smoothing=bad)
+def test_stand_still_baseline_is_the_held_arm_through_the_same_protocol(env, tmp_path, capsys):
+    from zipdpl.evaluate import STAND_STILL
+    from zipdpl.sim.expert import StandStill
+    from zipdpl.sim.rollout import run_episode
+
+    res = evaluate(STAND_STILL, trials=1, seed=1000, states=["ii"], max_ticks=25)
+    row = res["rows"][0]
+    assert row == run_episode(env, StandStill(), 1000, "ii", max_ticks=25)
+    assert res["variant"] == "stand still" and res["epoch"] is None
+    assert row["outcome"] == "stalled" and row["progress"] < 0.01 and not row["dropped"]
+    # the held arm: the targets are the measured angles, the gripper shut
+    obs, _ = env.reset(seed=1000, options={"bag_state": "ii"})
+    a = StandStill().act(obs)
+    assert a.dtype == np.float32 and a[7] == 0.0
+    np.testing.assert_array_equal(a[:7], obs["joints"][:7])
+    rc = evaluate_main(["--stand-still", "--trials", "1", "--states", "i", "--max-ticks", "5"])
+    assert rc == 0 and "the arm held still" in capsys.readouterr().out

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import pytest
 
+from zipdpl.checkpoint import load_checkpoint
 from zipdpl.evaluate import summarise
 from zipdpl.policy import Policy
-from zipdpl.train import load_checkpoint
 
 CK = Path(__file__).resolve().parents[1] / "data" / "sample" / "checkpoints"
 
@@ -40,9 +40,9 @@ def test_shipped_evaluation_is_consistent(name):
 
 
 def test_reproduction_rows_agree_with_checkpoints_and_docs():
-    """Issue 5's committed rows (data/sample/ablation/): one per model A-E for the first training
-    seed, each made from the committed checkpoint of that model, and docs/results.md holds the
-    tables built from exactly these rows."""
+    """The ablation's committed rows (data/sample/ablation/): one per model A-E for the first
+    training seed, each made from the committed checkpoint of that model, and docs/results.md holds
+    the tables built from exactly these rows."""
     from zipdpl.reproduce import BEGIN, END, load_rows, tables_markdown
 
     rows = load_rows(CK.parent / "ablation")

@@ -8,15 +8,9 @@ import torch
 from tiny import tiny_checkpoint, tiny_config
 
 import zipdpl.train as train_mod
+from zipdpl.checkpoint import load_checkpoint, model_from_checkpoint, save_checkpoint
 from zipdpl.policy import Policy
-from zipdpl.train import (
-    TrainingDiverged,
-    load_checkpoint,
-    model_from_checkpoint,
-    read_log,
-    save_checkpoint,
-    train,
-)
+from zipdpl.train import TrainingDiverged, read_log, train
 
 
 def test_loss_decreases(demos, tmp_path):
@@ -174,7 +168,7 @@ def test_combined_loss_weights_g_a_only():
 
 
 def test_release_is_smaller_loads_and_cannot_resume(demos, tmp_path):
-    from zipdpl.train import release_checkpoint
+    from zipdpl.checkpoint import release_checkpoint
 
     full = tiny_checkpoint(demos, tmp_path / "run", epochs=1)
     rel = release_checkpoint(full, tmp_path / "D.pt")
@@ -201,33 +195,6 @@ def test_next_step_joint_error_against_numpy(demos, tmp_path):
     copy = np.abs(np.diff(raw, axis=1)).mean(axis=(0, 1))  # predicting no motion, by hand
     np.testing.assert_allclose(err["copy"], copy, rtol=1e-3, atol=1e-7)
     assert len(err["model"]) == 8 and all(e > 0 for e in err["model"])
-
-
-def test_free_running_joint_error_against_a_loop_of_steps(demos, tmp_path):
-    import numpy as np
-
-    from zipdpl.data import DemoDataset, find_demos, load_demo
-    from zipdpl.train import free_running_joint_error
-
-    ck = load_checkpoint(tiny_checkpoint(demos, tmp_path, epochs=1))
-    model, bounds = model_from_checkpoint(ck)
-    files = find_demos(demos)
-    ds = DemoDataset(files, bounds=bounds)
-    err = free_running_joint_error(model, ds)
-    raw = np.stack([load_demo(f)["joints"] for f in files]).astype(np.float64)  # (N, T, 8)
-    hold = np.abs(raw[:, 1:] - raw[:, :1]).mean(axis=(0, 1))  # never moving, by hand
-    np.testing.assert_allclose(err["hold"], hold, rtol=1e-3, atol=1e-7)
-    # The model's part, by hand: step() through each demo on its own predicted joints.
-    b = ds.batch(range(len(ds)))
-    span = (bounds.joints_hi - bounds.joints_lo).numpy()
-    errs = []
-    with torch.no_grad():
-        state, j = None, b["joints"][:, 0]
-        for t in range(ds.length - 1):
-            o = model.step(b["image"][:, t], b["tactile"][:, t], j, state)
-            state, j = o.state, o.joints
-            errs.append(np.abs((o.joints - b["joints"][:, t + 1]).numpy() * span))
-    np.testing.assert_allclose(err["model"], np.mean(errs, axis=(0, 1)), rtol=1e-3, atol=1e-6)
 
 
 def test_windowed_training_makes_more_updates_and_resumes_exactly(demos, tmp_path, monkeypatch):
@@ -266,36 +233,3 @@ def test_windowed_training_makes_more_updates_and_resumes_exactly(demos, tmp_pat
         train(tiny_config(demos, tmp_path / "long", window=50), progress_bar=False)
     with pytest.raises(ValueError, match="window: expected"):
         train(tiny_config(demos, tmp_path / "one", window=1), progress_bar=False)
-
-
-def test_feedback_training_uses_the_fed_back_forward_and_resumes(demos, tmp_path, monkeypatch):
-    """feedback=f reaches the model's forward in training (validation stays teacher-forced);
-    it is a saved setting, so resuming with another one is refused; a run saved before the
-    setting existed resumes as if it had the default (0: teacher forcing)."""
-    seen = []
-    real = train_mod.DeepPredictiveModel.forward
-
-    def spy(self, *args, feedback=0.0, **kw):
-        seen.append(("train" if self.training else "val", feedback))
-        return real(self, *args, feedback=feedback, **kw)
-
-    monkeypatch.setattr(train_mod.DeepPredictiveModel, "forward", spy)
-    tiny_checkpoint(demos, tmp_path / "fb", epochs=1, feedback=0.5, val_demos=1, val_every=1)
-    monkeypatch.undo()
-    assert set(seen) == {("train", 0.5), ("val", 0.0)}
-    with pytest.raises(ValueError, match="changed settings .*feedback"):
-        train(
-            tiny_config(demos, tmp_path / "fb", epochs=2, val_demos=1, val_every=1),
-            resume=True,
-            progress_bar=False,
-        )
-    with pytest.raises(ValueError, match="feedback: expected a number in"):
-        train(tiny_config(demos, tmp_path / "bad", feedback=2.0), progress_bar=False)
-
-    # An older run: its saved settings lack "feedback".
-    old = tiny_checkpoint(demos, tmp_path / "old", epochs=1)
-    ckpt = load_checkpoint(old)
-    del ckpt["train_config"]["feedback"]
-    save_checkpoint(old, ckpt)
-    _, path = train(tiny_config(demos, tmp_path / "old", epochs=2), resume=True, progress_bar=False)
-    assert load_checkpoint(path)["epoch"] == 2

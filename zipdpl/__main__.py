@@ -4,15 +4,21 @@ Commands:
   bench model    speed of the model blocks (docs/model.md)
   bench sim      speed of the simulator (docs/simulation.md)
   collect        record scripted demonstrations (docs/simulation.md)
-  blend          rollouts of a trained policy that the expert corrects (zipdpl/blend.py)
-  dart           noisy demonstrations that the expert corrects (zipdpl/dart.py)
   train          train a model on demonstrations (zipdpl/train.py)
   evaluate       closed-loop trials: the paper's Tables I and II (zipdpl/evaluate.py)
   reproduce      the ablation A-E: Tables I and II in docs/results.md (zipdpl/reproduce.py)
   demo           the main job: the shipped model unzips the bag in each state (zipdpl/demo.py)
+
+research (measured, not adopted: docs/research-log.md; code in zipdpl/research/):
+  blend          rollouts of a trained policy that the expert corrects, a DAgger round
+  dart           noisy demonstrations that the expert corrects (DART)
+  noise          how precise the commands must be: the expert with noisy arm targets
 """
 
 import sys
+
+CORE = ("bench", "collect", "train", "evaluate", "reproduce", "demo")
+RESEARCH = ("blend", "dart", "noise")
 
 
 def main(argv=None) -> int:
@@ -25,10 +31,6 @@ def main(argv=None) -> int:
         from zipdpl.bench import main as run
     elif command == "collect":
         from zipdpl.sim.collect import main as run
-    elif command == "blend":
-        from zipdpl.blend import main as run
-    elif command == "dart":
-        from zipdpl.dart import main as run
     elif command == "train":
         from zipdpl.train import main as run
     elif command == "evaluate":
@@ -37,10 +39,17 @@ def main(argv=None) -> int:
         from zipdpl.reproduce import main as run
     elif command == "demo":
         from zipdpl.demo import main as run
+    # --- research: measured and not adopted (zipdpl/research/) ---
+    elif command == "blend":
+        from zipdpl.research.blend import main as run
+    elif command == "dart":
+        from zipdpl.research.dart import main as run
+    elif command == "noise":
+        from zipdpl.research.noise import main as run
     else:
         print(
-            f"zipdpl: unknown command {command!r}; expected one of: bench, collect, blend, dart, "
-            "train, evaluate, reproduce, demo",
+            f"zipdpl: unknown command {command!r}; expected one of: {', '.join(CORE)}; "
+            f"research: {', '.join(RESEARCH)}",
             file=sys.stderr,
         )
         return 2

@@ -132,12 +132,12 @@ def bench_policy(checkpoint=None, ticks: int = 200) -> dict:
     """Latency of ``Policy.act`` on simulator observations (see the module docstring)."""
     import numpy as np
 
-    from zipdpl.demo import CHECKPOINT
+    from zipdpl.checkpoint import SHIPPED
     from zipdpl.policy import Policy
     from zipdpl.sim import UnzipEnv
     from zipdpl.sim.expert import ScriptedExpert
 
-    checkpoint = checkpoint or CHECKPOINT
+    checkpoint = checkpoint or SHIPPED
     env = UnzipEnv()
     obs, _ = env.reset(seed=1000, options={"bag_state": "i"})
     frames = [obs]
@@ -174,10 +174,10 @@ def bench_policy(checkpoint=None, ticks: int = 200) -> dict:
 def bench_eval(checkpoint=None, trials: int = 2, workers: int | None = None) -> dict:
     """Evaluation speed: ``trials`` per bag state, with 1 worker and with ``workers`` (default:
     one per CPU core)."""
-    from zipdpl.demo import CHECKPOINT
+    from zipdpl.checkpoint import SHIPPED
     from zipdpl.evaluate import evaluate
 
-    checkpoint = checkpoint or CHECKPOINT
+    checkpoint = checkpoint or SHIPPED
     workers = workers or os.cpu_count() or 1
     out = {"checkpoint": str(checkpoint), "trials_per_state": trials, "runs": []}
     for w in sorted({1, workers}):

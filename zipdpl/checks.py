@@ -38,11 +38,43 @@ def check_tensor(name: str, x, ndim: int | None = None, shape=None, unit_range: 
     return x
 
 
+def check_int(name: str, value, minimum: int = 1, none: bool = False, what: str = "") -> int:
+    """Check that ``value`` is an int >= ``minimum`` (a bool is not an int here); None passes
+    where ``none``. ``what`` names the quantity in the message ("ticks", "rollouts", ...)."""
+    if none and value is None:
+        return value
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        expected = f"an integer >= {minimum}" + (f" {what}" if what else "")
+        raise ValueError(f"{name}: expected {'None or ' if none else ''}{expected}, got {value!r}")
+    return value
+
+
 def check_positive_int(name: str, value) -> int:
     """Check that ``value`` is an int >= 1 (bins, attention points, sizes)."""
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ValueError(f"{name}: expected an integer >= 1, got {value!r}")
-    return value
+    return check_int(name, value, 1)
+
+
+def check_number(
+    name: str, value, lo: float, hi: float | None = None, hi_open=True, lo_open=False, what=""
+) -> float:
+    """Check that ``value`` is a finite real number (not a bool) in the interval from ``lo`` to
+    ``hi`` (None: no upper end), closed unless ``lo_open`` / ``hi_open``; returns it as a float.
+    ``what`` says what the number is ("a std in rad", ...)."""
+    import math
+
+    left, right = "(" if lo_open else "[", ")" if hi_open else "]"
+    interval = f">= {lo}" if hi is None and not lo_open else f"> {lo}" if hi is None else None
+    expected = f"a number {interval}" if interval else f"a number in {left}{lo}, {hi}{right}"
+    if what:
+        expected = f"{what}, {expected}"
+    ok = not isinstance(value, bool) and isinstance(value, int | float) and math.isfinite(value)
+    if ok:
+        ok = (value > lo if lo_open else value >= lo) and (
+            hi is None or (value < hi if hi_open else value <= hi)
+        )
+    if not ok:
+        raise ValueError(f"{name}: expected {expected}, got {value!r}")
+    return float(value)
 
 
 def check_positive_float(name: str, value) -> float:

@@ -13,8 +13,8 @@ A demo holds T ticks (T = 200: 10 s at 20 Hz, the paper's sequences) of
 - ``load``     (T,) float32, N; ``progress`` (T,) float32
 - optional, ``joints_target`` (T, 8) float32: the joints the model is trained to predict at each
   tick (entry t + 1 is the label of the prediction made at t). Absent, the label is ``joints``
-  itself, the next measured joints (the paper's next-step prediction). Blended rollouts
-  (zipdpl/blend.py) store the scripted expert's plan there.
+  itself, the next measured joints (the paper's next-step prediction). Blended rollouts and
+  noisy demonstrations (zipdpl/research/blend.py, dart.py) store the scripted expert's plan there.
 - scalars: ``bag_state`` (str), ``seed`` (int), ``success`` (bool), ``final_progress`` (float),
   ``scene_version`` (str)
 

@@ -1,18 +1,21 @@
-"""The main job (``make demo``): the shipped model D unzips the bag once in each initial bag state.
+"""The main job (``make demo``): the shipped model D tries to unzip the bag once in each initial
+bag state, and the scripted expert does the same bag beside it.
 
     python -m zipdpl demo                 # data/sample/checkpoints/D.pt, writes out/demo/
-    python -m zipdpl demo --fast          # a 20-tick smoke run (what the tests run)
+    python -m zipdpl demo --fast          # 20-tick trials (what the tests run)
 
-For each bag state (i), (ii), (iii) it runs one closed-loop trial (``Policy``, 20 Hz, 10 s at most),
-prints its progress, success and fingertip load, and writes to ``out/demo/``:
+For each bag state (i), (ii), (iii) it runs one closed-loop trial of the model (``Policy``, 20 Hz,
+10 s at most) and one of the scripted expert on the same seed, and prints how each ended
+(``zipdpl.sim.rollout``: opened, dropped, jammed, stalled or slow), its progress and fingertip
+load. It writes to ``out/demo/``:
 
-- ``unzip.html``: a self-contained meshcat animation of the three trials one after another (open
-  it in a browser; no server needed);
+- ``unzip.html``: a self-contained meshcat animation of the model's three trials one after another
+  (open it in a browser; no server needed);
 - ``snapshots_<state>.png``: a figure in the manner of the paper's Fig. "snapshots": (a) the wrist
   images with the current (circle) and predicted (cross) attention points, (b) the predicted images
   of t+1, (c) a view from outside, at several times, and (d) the tactile maps (normal force of
   each finger's 4 x 4 taxels) at the same times;
-- ``demo.json``: the three trials' summaries.
+- ``demo.json``: the summaries of the model's and the expert's trials.
 
 Trial seeds are evaluation seeds (1000 by default), never those of the demonstrations.
 """
@@ -27,48 +30,67 @@ import numpy as np
 
 import zipdpl
 from zipdpl.atomic import write_text
+from zipdpl.checkpoint import SHIPPED
 from zipdpl.sim.bag_states import BAG_STATES
+from zipdpl.sim.env import CONTROL_HZ
+from zipdpl.sim.rollout import run_episode
 
-CHECKPOINT = Path(__file__).resolve().parents[1] / "data" / "sample" / "checkpoints" / "D.pt"
 OUTSIDE_EVERY = 5  # ticks between renders of the outside view (0.25 s)
+TACTILE_MAX = 3.0  # N: the top of the tactile maps' colour scale
+OUTCOME_TEXT = {
+    "opened": "opened",
+    "dropped": "FAILED: dropped, the puller slipped out of the fingers",
+    "jammed": "FAILED: jammed, the slider stuck under a misaligned pull",
+    "stalled": "FAILED: stalled, the hand stopped pulling the slider",
+    "slow": "FAILED: slow, still opening when the time ran out",
+}
 
 
-def run_trial(
-    env, policy, seed: int, bag_state: str, recorder=None, max_ticks=None, record_every: int = 2
-) -> dict:
-    """One closed-loop trial that keeps what the snapshot figure needs, tick by tick;
-    ``recorder`` (an ``HtmlRecorder``) gets a snapshot every ``record_every`` ticks."""
-    obs, info = env.reset(seed=seed, options={"bag_state": bag_state})
-    policy.reset()
-    rec = {"image": [], "tactile": [], "outside": {}, "load": [], "progress": []}
-    if recorder is not None:
-        recorder.snapshot()
-    tick = 0
-    while True:
+class _TrialFigureData:
+    """``run_episode``'s hook: what the snapshot figure needs, tick by tick."""
+
+    def __init__(self, env):
+        self.env = env
+        self.rec = {"image": [], "tactile": [], "outside": {}, "load": [], "progress": []}
+
+    def __call__(self, tick, obs, info, action):
+        rec = self.rec
+        if tick > 0:
+            rec["load"].append(info["load"])
+            rec["progress"].append(info["progress"])
+        if info["done"]:
+            return  # the figure shows the observations that the model acted on
         rec["image"].append(obs["image"])
         rec["tactile"].append(obs["tactile"])
         if tick % OUTSIDE_EVERY == 0:
-            rec["outside"][tick] = env.render_view("birdseye", 160)
-        obs, _, term, trunc, info = env.step(policy.act(obs))
-        tick += 1
-        rec["load"].append(info["load"])
-        rec["progress"].append(info["progress"])
-        if recorder is not None and (tick % record_every == 0 or term or trunc):
-            recorder.snapshot()
-        if term or trunc or (max_ticks is not None and tick >= max_ticks):
-            break
+            rec["outside"][tick] = self.env.render_view("birdseye", 160)
+
+
+def run_trial(env, policy, seed: int, bag_state: str, recorder=None, max_ticks=None) -> dict:
+    """One closed-loop trial (``run_episode``) that keeps what the snapshot figure needs, tick by
+    tick; ``recorder`` (an ``HtmlRecorder``) gets its frames too. Returns the figure's data with
+    ``history`` (the policy's, per tick) and ``summary`` (``run_episode``'s)."""
+    data = _TrialFigureData(env)
+    hooks = [data] + ([recorder.on_tick] if recorder is not None else [])
+
+    def on_tick(*args):
+        for h in hooks:
+            h(*args)
+
+    summary = run_episode(env, policy, seed, bag_state, max_ticks=max_ticks, on_tick=on_tick)
+    rec = data.rec
     rec["history"] = list(policy.history)
-    rec["summary"] = {
-        "bag_state": bag_state,
-        "seed": seed,
-        "success": bool(info["success"]),
-        "progress": float(info["progress"]),
-        "dropped": bool(info["dropped"]),
-        "ticks": int(info["tick"]),
-        "load_max": float(info["load_max"]),
-        "load_mean": float(info["load_mean"]),
-    }
+    rec["summary"] = summary
     return rec
+
+
+def describe(summary: dict) -> str:
+    """One line: how a trial ended, its progress, time and fingertip load."""
+    return (
+        f"{OUTCOME_TEXT[summary['outcome']]}; progress {summary['progress']:.2f} after "
+        f"{summary['ticks'] / CONTROL_HZ:.1f} s; load max {summary['load_max']:.1f} N, "
+        f"mean {summary['load_mean']:.1f} N"
+    )
 
 
 def snapshot_figure(rec: dict, path=None, columns: int = 5, width: float = 2.1, dpi: int = 100):
@@ -101,8 +123,8 @@ def snapshot_figure(rec: dict, path=None, columns: int = 5, width: float = 2.1, 
         axes[2, c].imshow(rec["outside"][int(o)])
         tac = rec["tactile"][t][..., 0]  # (2, 4, 4) normal force, N
         gap = np.full((4, 1), np.nan)
-        axes[3, c].imshow(
-            np.concatenate([tac[0], gap, tac[1]], axis=1), cmap="viridis", vmin=0, vmax=3
+        tactile_image = axes[3, c].imshow(
+            np.concatenate([tac[0], gap, tac[1]], axis=1), cmap="viridis", vmin=0, vmax=TACTILE_MAX
         )
         for r in range(4):
             axes[r, c].set_xticks([])
@@ -117,33 +139,36 @@ def snapshot_figure(rec: dict, path=None, columns: int = 5, width: float = 2.1, 
         axes[r, 0].set_ylabel(lab, fontsize=8)
     sm = rec["summary"]
     fig.suptitle(
-        f"state ({sm['bag_state']}), seed {sm['seed']}: "
-        f"{'unzipped' if sm['success'] else 'failed'} (progress {sm['progress']:.2f}) in "
-        f"{sm['ticks'] / 20:.1f} s, load max {sm['load_max']:.1f} N / mean {sm['load_mean']:.1f} N",
+        f"state ({sm['bag_state']}), seed {sm['seed']}: {sm['outcome']} (progress "
+        f"{sm['progress']:.2f}) in {sm['ticks'] / 20:.1f} s, load max {sm['load_max']:.1f} N / "
+        f"mean {sm['load_mean']:.1f} N",
         fontsize=10,
     )
     fig.tight_layout()
+    bar = fig.colorbar(tactile_image, ax=list(axes[3]), fraction=0.02, pad=0.01)
+    bar.set_label("N", fontsize=8)
+    bar.ax.tick_params(labelsize=7)
     if path is not None:
         fig.savefig(path, dpi=dpi)
     return fig
 
 
 def demo(
-    checkpoint=CHECKPOINT,
+    checkpoint=SHIPPED,
     out="out/demo",
     seed: int = 1000,
     max_ticks: int | None = None,
     html: bool = True,
     warmup_ticks: int | None = None,
 ) -> dict:
-    """Run the three trials and write the files; returns {state: summary} and the paths."""
-    from zipdpl.policy import Policy
+    """Run the model's three trials and the expert's, and write the files; returns
+    {"trials": {state: summary}, "expert": {state: summary}, "files": [paths]}."""
+    from zipdpl.policy import WARMUP_TICKS, Policy
     from zipdpl.sim import UnzipEnv
+    from zipdpl.sim.expert import ScriptedExpert
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    from zipdpl.policy import WARMUP_TICKS
-
     warmup_ticks = WARMUP_TICKS if warmup_ticks is None else warmup_ticks
     policy = Policy.from_checkpoint(checkpoint, warmup_ticks=warmup_ticks)
     print(f"model {policy.name}; the robot holds still for the first {warmup_ticks} ticks")
@@ -156,33 +181,39 @@ def demo(
         from zipdpl.sim.viewer import HtmlRecorder
 
         with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints its server's address
-            recorder = HtmlRecorder(env, framerate=10)
-    summaries, files = {}, []
-    for state in BAG_STATES:
-        t0 = time.time()
-        rec = run_trial(env, policy, seed, state, recorder, max_ticks)
-        sm = rec["summary"]
-        summaries[state] = sm
-        print(
-            f"state ({state}): {'unzipped' if sm['success'] else 'FAILED'}, progress "
-            f"{sm['progress']:.2f} after {sm['ticks'] / 20:.1f} s; fingertip load max "
-            f"{sm['load_max']:.1f} N, mean {sm['load_mean']:.1f} N  [{time.time() - t0:.1f} s]",
-            flush=True,
-        )
-        snapshot_figure(rec, out / f"snapshots_{state}.png")
-        files.append(out / f"snapshots_{state}.png")
-    if recorder is not None:
-        files.append(recorder.save(out / "unzip.html"))
-        recorder.close()
-    env.close()
-    write_text(out / "demo.json", json.dumps({"checkpoint": str(checkpoint), "trials": summaries}))
+            recorder = HtmlRecorder(env, every=2)
+    summaries, expert, files = {}, {}, []
+    try:
+        for state in BAG_STATES:
+            t0 = time.time()
+            rec = run_trial(env, policy, seed, state, recorder, max_ticks)
+            summaries[state] = rec["summary"]
+            expert[state] = run_episode(env, ScriptedExpert(env), seed, state, max_ticks=max_ticks)
+            print(
+                f"state ({state}), seed {seed}  [{time.time() - t0:.1f} s]\n"
+                f"  model D: {describe(summaries[state])}\n"
+                f"  expert:  {describe(expert[state])}",
+                flush=True,
+            )
+            snapshot_figure(rec, out / f"snapshots_{state}.png")
+            files.append(out / f"snapshots_{state}.png")
+        if recorder is not None:
+            files.append(recorder.save(out / "unzip.html"))
+    finally:
+        if recorder is not None:
+            recorder.close()
+        env.close()
+    write_text(
+        out / "demo.json",
+        json.dumps({"checkpoint": str(checkpoint), "trials": summaries, "expert": expert}),
+    )
     files.append(out / "demo.json")
-    return {"trials": summaries, "files": files}
+    return {"trials": summaries, "expert": expert, "files": files}
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m zipdpl demo", description=__doc__.split("\n")[0])
-    p.add_argument("--checkpoint", default=str(CHECKPOINT), help="default: the shipped model D")
+    p.add_argument("--checkpoint", default=str(SHIPPED), help="default: the shipped model D")
     p.add_argument("--out", default="out/demo", help="output folder")
     p.add_argument("--seed", type=int, default=1000, help="trial seed (each state)")
     p.add_argument("--fast", action="store_true", help="20-tick trials (also: ZIPDPL_FAST=1)")
@@ -199,7 +230,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"zipdpl demo: {e}", file=sys.stderr)
         return 2
     ok = sum(s["success"] for s in res["trials"].values())
-    print(f"\n{ok}/3 bag states unzipped in {time.time() - t0:.0f} s. Files:")
+    ok_expert = sum(s["success"] for s in res["expert"].values())
+    cut = f" (trials cut at {max_ticks} ticks)" if max_ticks else ""
+    print(
+        f"\nmodel D opened {ok} of 3 bags, the expert {ok_expert} of 3{cut}; "
+        f"{time.time() - t0:.0f} s. Files:"
+    )
     for f in res["files"]:
         print(f"  {f}")
     return 0

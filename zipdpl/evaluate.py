@@ -7,8 +7,10 @@ and average load on the fingertips, over successful trials.
     python -m zipdpl evaluate --checkpoint data/sample/checkpoints/D.pt --trials 30 --seed 1000 \\
         --workers 2 --json out/eval_D.json
 
-Here a trial is ``run_episode`` (zipdpl/sim/expert.py) with a ``Policy``: 200 ticks at 20 Hz, ended
-early by success (progress >= 0.98) or a dropped puller. Seeds: trial k of every state uses seed
+Here a trial is ``run_episode`` (zipdpl/sim/rollout.py) with a ``Policy``: 200 ticks at 20 Hz, ended
+early by success (progress >= 0.98) or a dropped puller; each trial's row says how it ended
+(``outcome``: opened, dropped, jammed, stalled or slow), and the tables count the outcomes per
+bag state beside the success rates. Seeds: trial k of every state uses seed
 ``seed + k``; evaluation refuses seeds that made the checkpoint's demonstrations. Loads per state:
 ``load_max`` is the mean over successful trials of each trial's largest load, ``load_mean`` the mean
 of each trial's average load (N, the force of the pads on the puller), as the paper reports "max"
@@ -29,16 +31,18 @@ from tqdm import tqdm
 
 import zipdpl
 from zipdpl.atomic import atomic_path
+from zipdpl.checks import check_int
 from zipdpl.sim.bag_states import BAG_STATES
+from zipdpl.sim.rollout import OUTCOMES, outcome_counts
 
 DEFAULT_SEED = 1000  # demos are collected from seed 0 up; evaluation seeds start well above them
+STAND_STILL = "stand-still"  # ``evaluate``'s checkpoint for the baseline that holds the arm still
 
 
 def _trial(env, policy, seed, state, max_ticks):
-    from zipdpl.sim.expert import run_episode
+    from zipdpl.sim.rollout import run_episode
 
-    r = run_episode(env, policy, seed, state, max_ticks=max_ticks)
-    return {k: (v.item() if isinstance(v, np.generic) else v) for k, v in r.items()}
+    return run_episode(env, policy, seed, state, max_ticks=max_ticks)
 
 
 # Worker processes: each builds its own simulator and policy once.
@@ -46,6 +50,7 @@ _worker = {}
 
 
 def _init_worker(checkpoint, command_offset, max_ticks, warmup_ticks, smoothing=0.0):
+    """``checkpoint``: a loaded checkpoint, or None for the stand-still baseline."""
     import torch
 
     torch.set_num_threads(1)
@@ -56,13 +61,19 @@ def _init_worker(checkpoint, command_offset, max_ticks, warmup_ticks, smoothing=
     from zipdpl.sim import UnzipEnv
 
     _worker["env"] = UnzipEnv()
-    _worker["policy"] = Policy.from_checkpoint(
-        checkpoint,
-        command_offset=command_offset,
-        keep_history=False,
-        warmup_ticks=warmup_ticks,
-        smoothing=smoothing,
+    if checkpoint is None:
+        from zipdpl.sim.expert import StandStill
+
+        _worker["policy"], _worker["max_ticks"] = StandStill(), max_ticks
+        return
+    policy = Policy.from_checkpoint(
+        checkpoint, command_offset=command_offset, keep_history=False, warmup_ticks=warmup_ticks
     )
+    if smoothing:  # a study, measured and not adopted (zipdpl/research/smoothing.py)
+        from zipdpl.research.smoothing import SmoothedPolicy
+
+        policy = SmoothedPolicy(policy, smoothing)
+    _worker["policy"] = policy
     _worker["max_ticks"] = max_ticks
 
 
@@ -83,22 +94,29 @@ def evaluate(
     warmup_ticks: int | None = None,
     smoothing: float = 0.0,
 ) -> dict:
-    """Run ``trials`` closed-loop trials per bag state; returns the results (``summarise``)."""
+    """Run ``trials`` closed-loop trials per bag state; returns the results (``summarise``).
+    ``checkpoint``: a path, or ``STAND_STILL`` for the baseline that holds the arm still
+    (``zipdpl.sim.expert.StandStill``)."""
+    from zipdpl.checkpoint import checkpoint_name, load_checkpoint
     from zipdpl.policy import WARMUP_TICKS
-    from zipdpl.train import load_checkpoint
 
     warmup_ticks = WARMUP_TICKS if warmup_ticks is None else warmup_ticks
 
-    for name, v in (("trials", trials), ("workers", workers)):
-        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-            raise ValueError(f"{name}: expected an integer >= 1, got {v!r}")
+    check_int("trials", trials)
+    check_int("workers", workers)
     states = list(states)
     for s in states:
         if s not in BAG_STATES:
             raise ValueError(f"states: expected bag states among {BAG_STATES}, got {s!r}")
-    ckpt = load_checkpoint(checkpoint)
+    if smoothing:  # checked before any work (``SmoothedPolicy`` checks it again in each worker)
+        from zipdpl.research.smoothing import check_beta
+
+        check_beta(smoothing)
+    baseline = isinstance(checkpoint, str) and checkpoint == STAND_STILL
+    # read once: the workers get the loaded checkpoint
+    ckpt = None if baseline else load_checkpoint(checkpoint)
     seeds = list(range(seed, seed + trials))
-    overlap = sorted(set(seeds) & set(ckpt.get("demo_seeds", [])))
+    overlap = sorted(set(seeds) & set(ckpt.get("demo_seeds", []) if ckpt else ()))
     if overlap:
         raise ValueError(
             f"seeds {seeds[0]}..{seeds[-1]} overlap the seeds of the checkpoint's demonstrations "
@@ -106,15 +124,17 @@ def evaluate(
         )
     jobs = [(s, st) for st in states for s in seeds]
     t0 = time.time()
-    bar = tqdm(total=len(jobs), desc=f"evaluate {ckpt['variant']}", disable=not progress_bar)
+    bar = tqdm(
+        total=len(jobs),
+        desc=f"evaluate {checkpoint_name(ckpt) if ckpt else 'stand still'}",
+        disable=not progress_bar,
+    )
     rows = []
     if workers == 1:
         import torch
 
         threads = torch.get_num_threads()
-        _init_worker(
-            checkpoint, command_offset, max_ticks, warmup_ticks, smoothing
-        )  # 1 thread, as workers
+        _init_worker(ckpt, command_offset, max_ticks, warmup_ticks, smoothing)  # 1 thread
         try:
             for job in jobs:
                 rows.append(_run_job(job))
@@ -128,7 +148,7 @@ def evaluate(
         with ctx.Pool(
             workers,
             initializer=_init_worker,
-            initargs=(str(checkpoint), command_offset, max_ticks, warmup_ticks, smoothing),
+            initargs=(ckpt, command_offset, max_ticks, warmup_ticks, smoothing),
         ) as pool:
             for r in pool.imap_unordered(_run_job, jobs):
                 rows.append(r)
@@ -140,8 +160,8 @@ def evaluate(
     out.update(
         {
             "checkpoint": str(checkpoint),
-            "variant": ckpt["variant"],
-            "epoch": ckpt["epoch"],
+            "variant": ckpt["variant"] if ckpt else "stand still",
+            "epoch": ckpt["epoch"] if ckpt else None,
             "trials_per_state": trials,
             "seeds": [seeds[0], seeds[-1]],
             "max_ticks": max_ticks,
@@ -166,6 +186,7 @@ def summarise(rows: list[dict], states=BAG_STATES) -> dict:
             "successes": len(ok),
             "success_rate": len(ok) / len(rs) if rs else float("nan"),
             "dropped": sum(r["dropped"] for r in rs),
+            "outcomes": outcome_counts(rs),
             "mean_progress": float(np.mean([r["progress"] for r in rs])) if rs else float("nan"),
             "load_max": float(np.mean([r["load_max"] for r in ok])) if ok else None,
             "load_mean": float(np.mean([r["load_mean"] for r in ok])) if ok else None,
@@ -213,17 +234,33 @@ def format_table(res: dict) -> str:
         "|---" * (2 * len(states) + 1) + "|",
         f"| {name} | " + " | ".join(load(res["states"][s]) for s in states) + " |",
     ]
+    t3 = [
+        "How the trials ended (zipdpl/sim/rollout.py)",
+        "",
+        "| Model | state | " + " | ".join(OUTCOMES) + " |",
+        "|---" * (len(OUTCOMES) + 2) + "|",
+    ] + [
+        f"| {name} | ({s}) | "
+        + " | ".join(str(res["states"][s]["outcomes"][k]) for k in OUTCOMES)
+        + " |"
+        for s in states
+    ]
     seeds = res.get("seeds")
     foot = (
         f"{res.get('trials_per_state')} trials per state, seeds {seeds[0]}-{seeds[1]} in each "
-        f"state; checkpoint {res.get('checkpoint')} (epoch {res.get('epoch')})"
+        f"state; "
+        + (
+            f"checkpoint {res.get('checkpoint')} (epoch {res.get('epoch')})"
+            if res.get("epoch") is not None
+            else "the arm held still"
+        )
         + f"; warm-up {res.get('warmup_ticks')} ticks"
         + (f"; command smoothing {res['smoothing']}" if res.get("smoothing") else "")
         + (f"; trials cut at {res['max_ticks']} ticks" if res.get("max_ticks") else "")
         if seeds
         else ""
     )
-    return "\n".join(t1 + [""] + t2 + ["", foot])
+    return "\n".join(t1 + [""] + t2 + [""] + t3 + ["", foot])
 
 
 def write_results(res: dict, json_path=None, csv_path=None):
@@ -250,8 +287,12 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         prog="python -m zipdpl evaluate", description=__doc__.split("\n")[0]
     )
-    p.add_argument(
-        "--checkpoint", required=True, help="a checkpoint.pt from python -m zipdpl train"
+    which = p.add_mutually_exclusive_group(required=True)
+    which.add_argument("--checkpoint", help="a checkpoint.pt from python -m zipdpl train")
+    which.add_argument(
+        "--stand-still",
+        action="store_true",
+        help="the baseline instead of a model: the arm held still, the gripper shut",
     )
     p.add_argument("--trials", type=int, default=None, help="trials per bag state (default 30)")
     p.add_argument("--seed", type=int, default=DEFAULT_SEED, help="seed of each state's 1st trial")
@@ -264,7 +305,10 @@ def main(argv: list[str] | None = None) -> int:
         "--warmup", type=int, default=None, help="ticks the robot holds still first (policy.py)"
     )
     p.add_argument(
-        "--smoothing", type=float, default=0.0, help="low-pass the arm's steps, 0 to <1 (policy.py)"
+        "--smoothing",
+        type=float,
+        default=0.0,
+        help="low-pass the arm's steps, 0 to <1 (a study: zipdpl/research/smoothing.py)",
     )
     p.add_argument(
         "--no-command-offset", action="store_true", help="send the raw predictions (policy.py)"
@@ -274,7 +318,7 @@ def main(argv: list[str] | None = None) -> int:
     max_ticks = a.max_ticks if a.max_ticks is not None else zipdpl.pick(None, 20)
     try:
         res = evaluate(
-            a.checkpoint,
+            STAND_STILL if a.stand_still else a.checkpoint,
             trials=trials,
             seed=a.seed,
             workers=a.workers,

@@ -90,6 +90,39 @@ def variant_name(cfg) -> str:
     return variant + "".join(f"+{k}={v}" for k, v in sorted(overrides.items()))
 
 
+ROOT = Path(__file__).resolve().parents[1]
+SAMPLE_DEMOS = ROOT / "data" / "sample" / "demos"
+COLLECTED_DEMOS = "data/demos"  # where ``python -m zipdpl collect --n 36`` is told to write
+
+
+def default_demos(data=None) -> str:
+    """``data`` if given; else ``data/demos`` if it holds demos; else the committed sample demos,
+    with one line saying so and how to collect the paper's 36."""
+    if data is not None:
+        return str(data)
+    if any(Path(COLLECTED_DEMOS).glob("*.npz")):
+        return COLLECTED_DEMOS
+    n = len(list(SAMPLE_DEMOS.glob("*.npz")))
+    print(
+        f"experiment: no demos in {COLLECTED_DEMOS}/, so training on the {n} sample demos in "
+        f"data/sample/demos (the paper's 36: python -m zipdpl collect --n 36 --out "
+        f"{COLLECTED_DEMOS} --seed 0)"
+    )
+    return str(SAMPLE_DEMOS)
+
+
+def run_name(name: str, setting: str, seed: int, data: str, changes: dict) -> str:
+    """The run folder's name: the variant, the setting, what was changed on top of the setting
+    and the demos if not ``data/demos``, the training seed; e.g. ``D+num_points=8_class_s0`` or
+    ``B_paper+epochs=450_s1``. Runs of other settings never share a folder."""
+    extra = "".join(f"+{k}={v}" for k, v in sorted(changes.items()))
+    if str(data) != COLLECTED_DEMOS:
+        p = Path(data).resolve()
+        label = "sample" if p == SAMPLE_DEMOS else "-".join(p.parts[-2:])
+        extra += f"+data={label}"
+    return f"{name}_{setting}{extra}_s{seed}"
+
+
 def experiment(
     cfg="D",
     *,
@@ -99,7 +132,7 @@ def experiment(
     window="setting",
     seed: int = 0,
     eval_seed: int | None = None,
-    data: str = "data/demos",
+    data: str | None = None,
     out: str | None = None,
     workers: int = 1,
     progress_bar: bool = True,
@@ -109,9 +142,11 @@ def experiment(
 
     ``setting``: "class" (the default; ``SETTINGS``), "paper" or "fast" (the default under
     ZIPDPL_FAST); ``epochs``, ``trials`` and ``window`` override it. ``seed`` seeds the training;
-    ``eval_seed`` the trials (default ``zipdpl.evaluate.DEFAULT_SEED``). The run goes to ``out``
-    (default ``out/experiments/<name>_s<seed>``): ``checkpoint.pt``, ``log.jsonl`` and
-    ``eval.json``; calling again with the same arguments reuses them. ``train_fields`` are other
+    ``eval_seed`` the trials (default ``zipdpl.evaluate.DEFAULT_SEED``). ``data``: a folder of
+    demos (default ``data/demos``, or the committed sample demos where none were collected). The
+    run goes to ``out`` (default ``out/experiments/<run_name>``, a name that holds the variant,
+    the setting and every change to it): ``checkpoint.pt``, ``log.jsonl`` and ``eval.json``;
+    calling again with the same arguments reuses them. ``train_fields`` are other
     ``TrainConfig`` fields (e.g. ``lr=3e-3``).
 
     The row: ``name``, ``variant``, ``overrides``, ``seed``, ``epochs``, ``trials_per_state``,
@@ -120,14 +155,23 @@ def experiment(
     ``progress`` {state: mean progress} and ``drops`` {state: count}, ``train_s``, ``eval_s``,
     ``run``.
     """
+    from zipdpl.checkpoint import RUN_CHECKPOINT, load_checkpoint
     from zipdpl.evaluate import DEFAULT_SEED, evaluate
     from zipdpl.policy import WARMUP_TICKS
-    from zipdpl.train import CHECKPOINT, TrainConfig, load_checkpoint, read_log, train
+    from zipdpl.train import TrainConfig, read_log, train
 
     setting = setting or zipdpl.pick("class", "fast")
     if setting not in SETTINGS:
         raise ValueError(f"setting: expected one of {sorted(SETTINGS)}, got {setting!r}")
     s = SETTINGS[setting]
+    changes = dict(train_fields)  # what differs from the setting, for the run folder's name
+    if epochs is not None and epochs != s.epochs:
+        changes["epochs"] = epochs
+    if window != "setting" and window != s.window:
+        changes["window"] = window
+    if changes.get("lr") == s.lr:
+        del changes["lr"]
+    data = default_demos(data)
     epochs = s.epochs if epochs is None else epochs
     trials = s.trials if trials is None else trials
     window = s.window if window == "setting" else window
@@ -135,7 +179,7 @@ def experiment(
     eval_seed = DEFAULT_SEED if eval_seed is None else eval_seed
     variant, overrides = resolve(cfg)
     name = variant_name(cfg)
-    run = Path(out or f"out/experiments/{name}_s{seed}")
+    run = Path(out or Path("out/experiments") / run_name(name, setting, seed, data, changes))
     tc = TrainConfig(
         variant=variant,
         overrides=overrides,
@@ -166,7 +210,7 @@ def experiment(
             res = None  # another checkpoint or protocol: evaluate again
     if res is None:
         res = evaluate(
-            run / CHECKPOINT,
+            run / RUN_CHECKPOINT,
             trials=trials,
             seed=eval_seed,
             workers=workers,

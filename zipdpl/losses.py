@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
-from zipdpl.checks import check_positive_float, check_positive_int
+from zipdpl.checks import check_int, check_positive_float, check_positive_int
 
 
 @dataclass
@@ -159,8 +159,7 @@ class AlphaSchedule:
         )
 
     def __call__(self, epoch: int) -> float:
-        if isinstance(epoch, bool) or not isinstance(epoch, int) or epoch < 0:
-            raise ValueError(f"epoch: expected an integer >= 0, got {epoch!r}")
+        check_int("epoch", epoch, 0)
         if epoch >= self.end_epoch:
             return self.end
         level = (epoch * self.steps) // self.end_epoch  # 0 .. steps-1

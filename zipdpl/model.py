@@ -30,7 +30,7 @@ import torch
 from torch import nn
 
 from zipdpl.attention import SpatialSoftArgmax, heatmap
-from zipdpl.checks import check_positive_float, check_positive_int, check_tensor
+from zipdpl.checks import check_int, check_positive_float, check_positive_int, check_tensor
 from zipdpl.smt import SoftmaxTransform
 from zipdpl.tactile import CHANNELS, COLS, ROWS, make_tactile_decoder, make_tactile_encoder
 
@@ -71,8 +71,7 @@ class ModelConfig:
     def __post_init__(self):
         for name in ("image_size", "num_points", "joints", "hidden", "bins", "tactile_features"):
             check_positive_int(name, getattr(self, name))
-        if self.bins < 2:
-            raise ValueError(f"bins: expected an integer >= 2, got {self.bins!r}")
+        check_int("bins", self.bins, 2)
         if self.image_size % 4:
             raise ValueError(f"image_size: expected a multiple of 4, got {self.image_size!r}")
         if len(self.conv_channels) != 2:
@@ -198,21 +197,15 @@ class DeepPredictiveModel(nn.Module):
         maps = self._image_maps(image)  # (N, 2K, 16, 16)
         return self.soft_argmax.weights(maps[:, : self.cfg.num_points])  # (N, K, 16, 16)
 
-    def forward(self, image, tactile, joints, state=None, feedback: float = 0.0) -> ModelOutput:
+    def forward(self, image, tactile, joints, state=None) -> ModelOutput:
         """Whole sequences: image (B,T,3,H,W), tactile (B,T,6,4,4) or None, joints (B,T,M).
 
-        ``feedback`` (training only, not in the paper): the share of the model's own prediction
-        in the joints it takes from t = 1 on, joints_in_t = (1 - feedback) joints_t + feedback
-        x its prediction for t (made at t - 1), as in closed loop, where the robot's joints are
-        where the last command sent them. 0 (the default) is teacher forcing, as the paper.
-        The LSTM then steps through time in Python (the cost: docs/training.md).
+        The joints taken at every t are the data's (teacher forcing, as the paper). Training on
+        the model's own joint predictions instead was measured and not adopted:
+        zipdpl/research/feedback.py.
         """
         b, t = self._check_inputs(image, tactile, joints, sequence=True)
-        if isinstance(feedback, bool) or not (
-            isinstance(feedback, int | float) and 0 <= feedback <= 1
-        ):
-            raise ValueError(f"feedback: expected a number in [0, 1], got {feedback!r}")
-        return self._run(image, tactile, joints, state, b, t, feedback)
+        return self._run(image, tactile, joints, state, b, t)
 
     def step(self, image, tactile, joints, state=None) -> ModelOutput:
         """One time step: image (B,3,H,W), tactile (B,6,4,4) or None, joints (B,M); carried state.
@@ -235,7 +228,16 @@ class DeepPredictiveModel(nn.Module):
         # .contiguous(): default layout from here to the decoder (see the note on layouts below).
         return self.maps(trunk).contiguous()
 
-    def _run(self, image, tactile, joints, state, b, t, feedback=0.0) -> ModelOutput:
+    def _run(self, image, tactile, joints, state, b, t) -> ModelOutput:
+        x, points, features = self._encode(image, tactile, joints, b, t)
+        h, state = self.lstm(x, state)  # h: (B, T, hidden), the LSTM over all T at once
+        return self._decode(h, state, points, features, b, t)
+
+    # ``_encode`` and ``_decode`` are the two halves of ``_run`` around the LSTM;
+    # zipdpl/research/feedback.py steps the LSTM between them one tick at a time.
+    def _encode(self, image, tactile, joints, b, t):
+        """Inputs at t -> the LSTM's input x (B, T, 2K + M [+ D_p]), the attention points
+        (N, K, 2) and the image feature maps (N, K, 16, 16), N = B*T."""
         cfg, n, k = self.cfg, b * t, self.cfg.num_points
         s = cfg.image_size
 
@@ -250,26 +252,16 @@ class DeepPredictiveModel(nn.Module):
             tac = self.tactile_encoder(tactile.reshape(n, CHANNELS, ROWS, COLS))  # (N, D_p)
             lstm_in.append(tac.reshape(b, t, -1))  # (B, T, D_p)
         x = torch.cat(lstm_in, dim=-1)  # (B, T, 2K + M [+ D_p])
-        if feedback == 0:  # teacher forcing (the paper): the LSTM over all T at once
-            h, state = self.lstm(x, state)  # h: (B, T, hidden)
-            joint_out = self._joint_head(h)  # (B, T, M), (B, T, M, J) or None
-        else:  # the joints fed back step by step (see ``forward``)
-            m0 = 2 * k  # where the joints sit in x
-            hs, outs = [], []
-            for i in range(t):
-                xi = x[:, i : i + 1]  # (B, 1, n_in)
-                if i > 0:
-                    mixed = (1 - feedback) * joints[:, i : i + 1] + feedback * outs[-1][0]
-                    xi = torch.cat([xi[..., :m0], mixed, xi[..., m0 + cfg.joints :]], dim=-1)
-                hi, state = self.lstm(xi, state)  # (B, 1, hidden)
-                hs.append(hi)
-                outs.append(self._joint_head(hi))
-            h = torch.cat(hs, dim=1)  # (B, T, hidden)
-            logits = None if outs[0][1] is None else torch.cat([o[1] for o in outs], dim=1)
-            joint_out = (torch.cat([o[0] for o in outs], dim=1), logits)
-        pred_joints, joint_logits = joint_out
+        return x, points, features
 
-        # Heads: predicted attention points, tactile features for t+1 (the joints above).
+    def _decode(self, h, state, points, features, b, t, joint_out=None) -> ModelOutput:
+        """The LSTM's output h (B, T, hidden) and final ``state`` -> the predictions for t+1.
+        ``joint_out``: the joint head's output (``_joint_head``) where it was already computed."""
+        cfg, n, k = self.cfg, b * t, self.cfg.num_points
+        s = cfg.image_size
+        # Heads: predicted joints (M values, or M x J logits with SMT), attention points and
+        # tactile features for t+1.
+        pred_joints, joint_logits = self._joint_head(h) if joint_out is None else joint_out
         predicted_points = torch.sigmoid(self.points_head(h)).reshape(b, t, k, 2)  # (B, T, K, 2)
         pred_tactile = None
         if cfg.use_tactile:

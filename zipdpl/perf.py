@@ -7,7 +7,7 @@ per tensor back in, and zeroes them. On this project's 2-core machine that doubl
 ``keep_freed_memory()`` tells malloc to serve every allocation from its heap and keep what is freed,
 so the next batch reuses the same memory. It changes no result, only where memory comes from.
 
-``flush_denormals()`` (second, found in the fourth session): as training goes on, more and more
+``flush_denormals()`` (second): as training goes on, more and more
 intermediate values become *subnormal* floats (below 1.2e-38 in float32), e.g. the SMT's softmax
 over 1000 bins, far from the joint's value, and their gradients. x86 CPUs compute with subnormals
 many times slower than with normal floats, so the epochs grew from about 6 s to 11 s (model B, one

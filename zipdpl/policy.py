@@ -34,19 +34,7 @@ sent. From a zero state the model's first predictions are its worst (the shipped
 puller. ``warmup_ticks=0`` sends every prediction from the first tick, as the paper describes.
 docs/results.md gives both and how 5 was chosen (on seeds 2000-2009, not the evaluation seeds).
 
-A third, off by default: **command smoothing**. ``Policy(..., smoothing=beta)`` low-passes the
-step that the model asks of each arm joint, the prediction minus the measured angle, and sends
-the measured angle plus that smoothed step:
-
-    d_t = prediction_t - joints_t
-    s_t = beta * s_{t-1} + (1 - beta) * d_t
-    target_t = joints_t + s_t
-
-with s = 0 at the end of the warm-up (arm joints; the gripper's target is sent as predicted). It
-damps tick-to-tick jitter, and a steady step (a steady motion) passes unchanged, so the arm is not
-slowed down. (Smoothing the targets themselves would be: the model predicts one tick's motion
-from the measured pose, and a low-pass of such targets moves at 1 - beta of that speed.) The paper
-sends the predictions as they are; docs/results.md gives what smoothing did on the selection seeds.
+Command smoothing (measured, not adopted) wraps a ``Policy``: zipdpl/research/smoothing.py.
 """
 
 from pathlib import Path
@@ -54,9 +42,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from zipdpl.checkpoint import as_checkpoint, model_from_checkpoint
+from zipdpl.checks import check_int
 from zipdpl.data import Bounds
 from zipdpl.model import DeepPredictiveModel
-from zipdpl.train import load_checkpoint, model_from_checkpoint
 
 WARMUP_TICKS = 5  # see the module docstring
 
@@ -72,7 +61,6 @@ class Policy:
         keep_history: bool = True,
         name: str = "",
         warmup_ticks: int = WARMUP_TICKS,
-        smoothing: float = 0.0,
     ):
         self.model = model.eval().cpu()
         self.bounds = bounds
@@ -80,24 +68,17 @@ class Policy:
         self.command_offset = off.float().reshape(8)
         self.keep_history = keep_history
         self.name = name
-        if isinstance(warmup_ticks, bool) or not isinstance(warmup_ticks, int) or warmup_ticks < 0:
-            raise ValueError(f"warmup_ticks: expected an integer >= 0, got {warmup_ticks!r}")
-        self.warmup_ticks = warmup_ticks
-        if (
-            isinstance(smoothing, bool)
-            or not isinstance(smoothing, int | float)
-            or not (0.0 <= smoothing < 1.0)
-        ):
-            raise ValueError(f"smoothing: expected a number in [0, 1), got {smoothing!r}")
-        self.smoothing = float(smoothing)
+        self.warmup_ticks = check_int("warmup_ticks", warmup_ticks, 0)
         self.reset()
 
     @classmethod
     def from_checkpoint(
-        cls, path, variant: str | None = None, command_offset: bool = True, **kwargs
+        cls, source, variant: str | None = None, command_offset: bool = True, **kwargs
     ) -> "Policy":
-        """Load ``path`` safely (weights only); ``variant`` (e.g. "D"), if given, must match."""
-        ckpt = load_checkpoint(path)
+        """``source``: a checkpoint's path (loaded safely, weights only) or a checkpoint dict
+        already loaded (``zipdpl.checkpoint.load_checkpoint``). ``variant`` (e.g. "D"), if given,
+        must match."""
+        ckpt, path = as_checkpoint(source)
         if variant is not None and ckpt["variant"] != variant:
             raise ValueError(f"{path}: checkpoint of variant {ckpt['variant']}, expected {variant}")
         model, bounds = model_from_checkpoint(ckpt, path)
@@ -108,7 +89,6 @@ class Policy:
         """Start a new trial: zero LSTM state, empty history."""
         self.state = None
         self.tick = 0
-        self.step_avg = np.zeros(7, np.float32)  # (7,) the smoothed arm step s_t (smoothing)
         self.history: list[dict] = []
 
     @torch.no_grad()
@@ -129,11 +109,6 @@ class Policy:
         action = target.numpy().astype(np.float32)
         if self.tick < self.warmup_ticks:  # plumbing: hold the pose while the state builds up
             action = np.append(np.asarray(obs["joints"], np.float32)[:7], 0.0).astype(np.float32)
-        elif self.smoothing > 0.0:  # plumbing: low-pass the arm's steps (off by default)
-            q = np.asarray(obs["joints"], np.float32)[:7]
-            beta = np.float32(self.smoothing)
-            self.step_avg = beta * self.step_avg + (1 - beta) * (action[:7] - q)
-            action[:7] = q + self.step_avg
         self.tick += 1
         if self.keep_history:
             self.history.append(

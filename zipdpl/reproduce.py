@@ -86,8 +86,8 @@ def reproduce(
     setting writes to data/sample and docs). ``overrides``: ModelConfig fields changed in every
     model (e.g. smaller sizes for a test). ``experiment_kw`` go to ``experiment`` (e.g.
     ``epochs``)."""
+    from zipdpl.checkpoint import RUN_CHECKPOINT, release_checkpoint
     from zipdpl.model import get_variant
-    from zipdpl.train import CHECKPOINT, release_checkpoint
 
     for m in models:
         if m not in PAPER_SUCCESS:
@@ -153,7 +153,7 @@ def reproduce(
                 if dst.exists():  # e.g. the shipped D and its committed evaluation: kept
                     print(f"kept {dst} (delete it to replace it with this run's)")
                 else:
-                    release_checkpoint(run / CHECKPOINT, dst)
+                    release_checkpoint(run / RUN_CHECKPOINT, dst)
     wall = time.time() - t0
     print(f"reproduction: {len(rows)} runs in {wall:.0f} s (this call; finished runs reused)")
     if doc is not None or chart is not None:

@@ -39,13 +39,22 @@ import torch
 from tqdm import tqdm
 
 import zipdpl
-from zipdpl.atomic import atomic_path, write_text
-from zipdpl.data import Bounds, DemoDataset, add_noise, find_demos, split_demos
+from zipdpl.atomic import write_text
+from zipdpl.checkpoint import (
+    RUN_CHECKPOINT,
+    config_from_dict,
+    config_to_dict,
+    load_checkpoint,
+    release_checkpoint,
+    save_checkpoint,
+)
+from zipdpl.checks import check_int, check_number
+from zipdpl.data import DemoDataset, add_noise, find_demos, split_demos
+from zipdpl.fastmode import ENV_VAR
 from zipdpl.losses import AlphaSchedule, combined_loss
 from zipdpl.model import DeepPredictiveModel, ModelConfig, get_variant
 from zipdpl.perf import flush_denormals, keep_freed_memory
 
-CHECKPOINT = "checkpoint.pt"
 LOG = "log.jsonl"
 PAPER_EPOCHS = 10_000
 DEFAULT_EPOCHS = 300
@@ -95,10 +104,9 @@ class TrainConfig:
     mixed over demos and times (docs/training.md)."""
     feedback: float = 0.0
     """Share of the model's own joint prediction in its joint input during training, from the
-    second tick on: joints_in_t = (1 - feedback) joints_t + feedback x prediction_t (``forward``
-    of ``DeepPredictiveModel``). 0: teacher forcing, as the paper. Not in the paper: public
-    trainers of this model family mix predictions into the inputs so that the model learns to
-    run on its own output, as it must in closed loop (docs/training.md)."""
+    second tick on: joints_in_t = (1 - feedback) joints_t + feedback x prediction_t. 0: teacher
+    forcing, as the paper. Not in the paper, measured and not adopted: a study,
+    zipdpl/research/feedback.py (docs/research-log.md)."""
     alpha_start: float = 1e-4
     """alpha at epoch 0 (the paper: 1e-4)."""
     alpha_end: float = 0.1
@@ -117,6 +125,10 @@ class TrainConfig:
     def model_config(self) -> ModelConfig:
         return get_variant(self.variant, **self.overrides)
 
+    def name(self) -> str:
+        """The model trained: "D", or "D+num_points=8" for a changed variant."""
+        return self.variant + "".join(f"+{k}={v}" for k, v in sorted(self.overrides.items()))
+
     def joints_weight(self) -> float:
         """The weight of g_a in g (see ``joint_loss``); 1 without SMT (MSE of the joints)."""
         cfg = self.model_config()
@@ -129,76 +141,6 @@ class TrainConfig:
 
 class TrainingDiverged(RuntimeError):
     """A loss term became NaN or inf; the last good checkpoint is kept."""
-
-
-# ---- checkpoints (plumbing) --------------------------------------------------------------------
-
-
-def config_to_dict(cfg: ModelConfig) -> dict:
-    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(cfg).items()}
-
-
-def config_from_dict(d: dict) -> ModelConfig:
-    names = {f.name for f in dataclasses.fields(ModelConfig)}
-    unknown = set(d) - names
-    if unknown:
-        raise ValueError(f"checkpoint: unknown model config fields {sorted(unknown)}")
-    return ModelConfig(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()})
-
-
-def save_checkpoint(path, payload: dict) -> Path:
-    """Write ``payload`` with torch.save atomically (zipdpl/atomic.py): never half-written."""
-    with atomic_path(path) as tmp:
-        torch.save(payload, tmp)
-    return Path(path)
-
-
-REQUIRED_KEYS = ("format", "version", "variant", "config", "model", "bounds", "epoch")
-
-
-def load_checkpoint(path, map_location="cpu") -> dict:
-    """Read a checkpoint safely (``weights_only=True``: no code runs) and check its contents."""
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"{path}: no such checkpoint file")
-    try:
-        ckpt = torch.load(path, map_location=map_location, weights_only=True)
-    except Exception as e:  # corrupted, truncated, foreign, or containing arbitrary objects
-        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
-        raise ValueError(
-            f"{path}: not a readable zipdpl checkpoint (corrupted, truncated or foreign): {msg}"
-        ) from None
-    if not isinstance(ckpt, dict) or ckpt.get("format") != "zipdpl-checkpoint":
-        raise ValueError(f"{path}: not a zipdpl checkpoint (no 'format': 'zipdpl-checkpoint')")
-    missing = [k for k in REQUIRED_KEYS if k not in ckpt]
-    if missing:
-        raise ValueError(f"{path}: checkpoint lacks {missing}")
-    return ckpt
-
-
-def release_checkpoint(src, dst) -> Path:
-    """Copy a checkpoint without its optimizer and random-generator states: a third of the size,
-    for committing and for the policy (``python -m zipdpl train ... --release DST``); a released
-    checkpoint cannot be resumed."""
-    ckpt = load_checkpoint(src)
-    for k in ("optimizer", "rng", "torch_rng"):
-        ckpt.pop(k, None)
-    ckpt["released_from"] = str(src)
-    return save_checkpoint(dst, ckpt)
-
-
-def model_from_checkpoint(ckpt: dict, path="checkpoint") -> tuple[DeepPredictiveModel, Bounds]:
-    """The model (in eval mode, on CPU) and the data bounds stored in a loaded checkpoint."""
-    cfg = config_from_dict(ckpt["config"])
-    model = DeepPredictiveModel(cfg)
-    try:
-        model.load_state_dict(ckpt["model"])
-    except RuntimeError as e:
-        raise ValueError(
-            f"{path}: weights do not fit the stored config of variant {ckpt['variant']}: "
-            f"{str(e).splitlines()[0]} ..."
-        ) from None
-    return model.eval(), Bounds.from_dict(ckpt["bounds"])
 
 
 # ---- the training loop -------------------------------------------------------------------------
@@ -216,23 +158,14 @@ def pick_device(name: str) -> torch.device:
 
 def _check_config(tc: TrainConfig):
     for name in ("epochs", "batch_size", "checkpoint_every", "val_every"):
-        v = getattr(tc, name)
-        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-            raise ValueError(f"{name}: expected an integer >= 1, got {v!r}")
+        check_int(name, getattr(tc, name))
     for name in ("image_noise", "joints_noise"):
-        v = getattr(tc, name)
-        if not (isinstance(v, int | float) and 0 <= v < 1):
-            raise ValueError(f"{name}: expected a number in [0, 1), got {v!r}")
+        check_number(name, getattr(tc, name), 0, 1)
     if tc.joint_loss not in ("per_joint", "paper"):
         raise ValueError(f"joint_loss: expected 'per_joint' or 'paper', got {tc.joint_loss!r}")
-    w = tc.window
-    if w is not None and (isinstance(w, bool) or not isinstance(w, int) or w < 2):
-        raise ValueError(f"window: expected None or an integer >= 2 ticks, got {w!r}")
-    f = tc.feedback
-    if isinstance(f, bool) or not (isinstance(f, int | float) and 0 <= f <= 1):
-        raise ValueError(f"feedback: expected a number in [0, 1], got {f!r}")
-    if not (isinstance(tc.lr, int | float) and 0 < tc.lr < 1):
-        raise ValueError(f"lr: expected a number in (0, 1), got {tc.lr!r}")
+    check_int("window", tc.window, 2, none=True, what="ticks")
+    check_number("feedback", tc.feedback, 0, 1, hi_open=False)
+    check_number("lr", tc.lr, 0, 1, lo_open=True)
 
 
 def _step(lt, opt, epoch, ckpt_path, bar):
@@ -262,9 +195,14 @@ def batch_loss(
     """The combined loss g of one batch: the model run over ``inputs`` (image, tactile, joints,
     as ``DemoDataset.batch`` gives them; ``feedback`` as in ``TrainConfig``), its predictions
     compared with ``targets`` (the joint predictions with ``targets["joints_target"]`` where the
-    demos carry their own labels, zipdpl/blend.py; else with the next joints)."""
+    demos carry their own labels, zipdpl/research/blend.py; else with the next joints)."""
     tactile = inputs["tactile"] if model.cfg.use_tactile else None
-    out = model(inputs["image"], tactile, inputs["joints"], feedback=feedback)
+    if feedback:  # a study, measured and not adopted (zipdpl/research/feedback.py)
+        from zipdpl.research.feedback import forward_with_feedback
+
+        out = forward_with_feedback(model, inputs["image"], tactile, inputs["joints"], feedback)
+    else:  # teacher forcing, as the paper
+        out = model(inputs["image"], tactile, inputs["joints"])
     return combined_loss(
         out,
         targets["image"],
@@ -287,7 +225,7 @@ def train(tc: TrainConfig, resume: bool = False, progress_bar: bool = True, on_e
     cfg = tc.model_config()
     schedule = tc.schedule()
     out = Path(tc.out)
-    ckpt_path, log_path = out / CHECKPOINT, out / LOG
+    ckpt_path, log_path = out / RUN_CHECKPOINT, out / LOG
     device = pick_device(tc.device)
     if tc.threads is not None:
         torch.set_num_threads(tc.threads)
@@ -342,7 +280,7 @@ def train(tc: TrainConfig, resume: bool = False, progress_bar: bool = True, on_e
     else:  # a fresh run: no rows of an earlier one (e.g. killed before its first checkpoint)
         log_path.unlink(missing_ok=True)
     done = read_log(log_path) if start else []
-    elapsed = done[-1]["time"] if done else 0.0  # the log's "time" counts all sessions
+    elapsed = done[-1]["time"] if done else 0.0  # the log's time counts every part of a run
     if start >= tc.epochs:
         return model.eval(), ckpt_path
 
@@ -380,7 +318,7 @@ def train(tc: TrainConfig, resume: bool = False, progress_bar: bool = True, on_e
         range(start, tc.epochs),
         initial=start,
         total=tc.epochs,
-        desc=f"train {tc.variant}",
+        desc=f"train {tc.name()}",
         disable=not progress_bar,
     )
     t0 = time.time()
@@ -468,25 +406,6 @@ def next_step_joint_error(model, dataset: DemoDataset) -> dict:
     pred = (o.joints[:, :-1] * span - target).abs().mean(dim=(0, 1))  # (8,)
     copy = (b["joints"][:, :-1] * span - target).abs().mean(dim=(0, 1))
     return {"model": pred.tolist(), "copy": copy.tolist()}
-
-
-@torch.no_grad()
-def free_running_joint_error(model, dataset: DemoDataset) -> dict:
-    """The joints run free: from t = 1 on the model takes its own joint prediction instead of the
-    demo's (``feedback=1``), while the images and tactility stay the demo's. Returns the mean over
-    demos and ticks of |prediction for t+1 - joints at t+1| per joint, in rad (m for the gripper),
-    and the same for "holding" the joints of t = 0 (a model that never moves). Between the
-    teacher-forced error (``next_step_joint_error``) and a closed-loop trial: errors add up as they
-    would on the robot, but the camera and the fingertips do not see them."""
-    model.eval()
-    b = dataset.batch(range(len(dataset)))
-    tac = b["tactile"] if model.cfg.use_tactile else None
-    o = model(b["image"], tac, b["joints"], feedback=1.0)
-    span = dataset.bounds.joints_hi - dataset.bounds.joints_lo  # [0, 1] -> rad, m
-    target = b["joints"][:, 1:] * span
-    pred = (o.joints[:, :-1] * span - target).abs().mean(dim=(0, 1))  # (8,)
-    hold = (b["joints"][:, :1] * span - target).abs().mean(dim=(0, 1))
-    return {"model": pred.tolist(), "hold": hold.tolist()}
 
 
 # ---- the loss log and its plot (plumbing) ------------------------------------------------------
@@ -586,47 +505,30 @@ def _parse_value(s: str):
     return s
 
 
-def main(argv: list[str] | None = None) -> int:
+FULL = {"epochs": PAPER_EPOCHS, "alpha_end_epoch": 1000, "joint_loss": "paper"}
+"""What ``--full`` sets: the paper's 10,000 epochs, alpha's ramp over the first 1,000, g_a as
+printed. A flag typed beside it wins."""
+FAST_EPOCHS = 2  # epochs in the fast mode (ZIPDPL_FAST=1) unless --epochs is typed
+
+
+def parser() -> argparse.ArgumentParser:
+    """The ``train`` command's flags: one per ``TrainConfig`` field (zipdpl/cli.py), plus --full,
+    --set, --resume and --release."""
+    from zipdpl.cli import add_config_flags
+
     p = argparse.ArgumentParser(prog="python -m zipdpl train", description=__doc__.split("\n")[0])
-    p.add_argument("--variant", default="D", help="A, B, C, D or E (default D)")
-    p.add_argument("--data", default="data/demos", help="folder of demo .npz files")
-    p.add_argument("--epochs", type=int, default=None, help=f"default {DEFAULT_EPOCHS}")
-    p.add_argument("--full", action="store_true", help=f"the paper's {PAPER_EPOCHS} epochs")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default=None, help="run folder (default out/train/VARIANT)")
-    p.add_argument("--resume", action="store_true", help="continue the run in --out")
-    p.add_argument("--batch-size", type=int, default=18)
-    p.add_argument("--lr", type=float, default=1e-3)
-    p.add_argument("--val", type=int, default=3, help="demos held out (one per state in turn)")
-    p.add_argument("--image-noise", type=float, default=0.02)
-    p.add_argument("--joints-noise", type=float, default=0.005)
-    p.add_argument(
-        "--joint-loss",
-        choices=["per_joint", "paper"],
-        default=None,
-        help="g_a over joints (default) or over joints x bins as printed (--full: paper)",
+    add_config_flags(
+        p,
+        TrainConfig,
+        skip={"overrides"},
+        aliases={"val_demos": ["--val"]},
+        shown={"out": "out/train/VARIANT"},
     )
     p.add_argument(
-        "--window",
-        type=int,
-        default=None,
-        metavar="L",
-        help="train on windows of L ticks, T // L per demo (default: whole sequences)",
-    )
-    p.add_argument(
-        "--feedback",
-        type=float,
-        default=0.0,
-        metavar="F",
-        help="share of the model's own joint prediction in its joint input (default 0: teacher "
-        "forcing, as the paper)",
-    )
-    p.add_argument("--device", default="auto", help="auto, cpu or cuda")
-    p.add_argument(
-        "--release",
-        default=None,
-        metavar="PATH",
-        help="also write the final checkpoint without optimizer state to PATH (for committing)",
+        "--full",
+        action="store_true",
+        help=f"the paper's setting: {PAPER_EPOCHS} epochs, alpha's ramp over the first 1000, "
+        "--joint-loss paper (for a GPU); flags typed beside it win",
     )
     p.add_argument(
         "--set",
@@ -635,39 +537,45 @@ def main(argv: list[str] | None = None) -> int:
         metavar="FIELD=VALUE",
         help="override a ModelConfig field, e.g. --set num_points=8 (repeatable)",
     )
+    p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument(
+        "--release",
+        default=None,
+        metavar="PATH",
+        help="also write the final checkpoint without optimizer state to PATH (for committing)",
+    )
+    return p
+
+
+def config_from_args(argv) -> tuple[TrainConfig, argparse.Namespace]:
+    """The ``TrainConfig`` that ``python -m zipdpl train ARGV`` runs, and the other flags."""
+    from zipdpl.cli import config_flags_given
+
+    p = parser()
     a = p.parse_args(argv)
-    if a.full and a.epochs is not None:
-        p.error("give either --epochs or --full")
-    epochs = PAPER_EPOCHS if a.full else (a.epochs if a.epochs is not None else DEFAULT_EPOCHS)
-    epochs = zipdpl.pick(epochs, min(epochs, 2))
+    given = config_flags_given(a, TrainConfig)
+    fields = {**(FULL if a.full else {}), **given}
+    if "epochs" not in given and zipdpl.fast_mode():
+        fields["epochs"] = min(fields.get("epochs", DEFAULT_EPOCHS), FAST_EPOCHS)
+        print(f"fast mode ({ENV_VAR}): {fields['epochs']} epochs (--epochs wins)")
     overrides = {}
     for item in a.set:
         if "=" not in item:
             p.error(f"--set expects FIELD=VALUE, got {item!r}")
         k, v = item.split("=", 1)
         overrides[k] = _parse_value(v)
-    tc = TrainConfig(
-        variant=a.variant,
-        overrides=overrides,
-        data=a.data,
-        out=a.out or f"out/train/{a.variant}",
-        epochs=epochs,
-        batch_size=a.batch_size,
-        lr=a.lr,
-        seed=a.seed,
-        val_demos=a.val,
-        image_noise=a.image_noise,
-        joints_noise=a.joints_noise,
-        window=a.window,
-        feedback=a.feedback,
-        alpha_end_epoch=1000 if a.full else None,
-        joint_loss=a.joint_loss or ("paper" if a.full else "per_joint"),
-        device=a.device,
-    )
+    fields.setdefault("out", f"out/train/{fields.get('variant', TrainConfig.variant)}")
+    tc = TrainConfig(overrides=overrides, **fields)
     try:
         tc.model_config()
+        _check_config(tc)
     except (TypeError, ValueError) as e:
         p.error(str(e))
+    return tc, a
+
+
+def main(argv: list[str] | None = None) -> int:
+    tc, a = config_from_args(argv)
     t = time.time()
     try:
         _, path = train(tc, resume=a.resume)
@@ -677,7 +585,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as e:
         print(f"zipdpl train: {e}", file=sys.stderr)
         return 2
-    print(f"trained {tc.variant} for {epochs} epochs in {time.time() - t:.0f} s; wrote {path}")
+    print(f"trained {tc.name()} for {tc.epochs} epochs in {time.time() - t:.0f} s; wrote {path}")
     if a.release:
         print(f"released {release_checkpoint(path, a.release)}")
     return 0

@@ -1,5 +1,5 @@
-"""The measured requirements of issue 3 at a few seeds (the 30-seed figures: python -m
-zipdpl.sim.report).
+"""The simulator's measured requirements at a few seeds (the 30-seed figures of
+docs/simulation.md: python -m zipdpl.sim.report).
 
 - the scripted expert succeeds in >= 95 % of seeds in each bag state;
 - vision alone cannot tell (i) from (ii) at the first frame, touch can;
@@ -37,16 +37,3 @@ def test_open_loop_replay_of_a_state_i_demo_fails_in_ii_and_iii(env):
         fails = sum(not r["success"] for r in rs)
         assert fails > len(rs) / 2, (st, [(r["progress"], r["dropped"]) for r in rs])
         assert np.mean([r["progress"] for r in rs]) < 0.9
-
-
-def test_noisy_commands_add_noise_to_the_arm_only(env):
-    from zipdpl.sim.expert import NoisyCommands, ScriptedExpert
-
-    obs, _ = env.reset(seed=0, options={"bag_state": "i"})
-    clean = ScriptedExpert(env)
-    want = np.asarray(clean.act(obs), dtype=np.float64)
-    env.reset(seed=0, options={"bag_state": "i"})
-    got = NoisyCommands(ScriptedExpert(env), 0.01, seed=3).act(obs)
-    drawn = np.random.default_rng(3).normal(0.0, 0.01, 7)  # the same draw, by hand
-    np.testing.assert_allclose(got[:7] - want[:7], drawn, atol=1e-6)  # float32 commands
-    assert got[7] == want[7] and got.dtype == np.float32

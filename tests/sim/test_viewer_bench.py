@@ -4,6 +4,7 @@ import base64
 import re
 from collections import Counter
 
+import numpy as np
 import umsgpack
 
 from zipdpl.sim import bench
@@ -32,6 +33,43 @@ def test_static_html_animation(env, tmp_path):
     cloth = {c["path"] for c in cmds if c["type"] == "set_object" and "/cloth/" in c["path"]}
     assert len(cloth) == 12 // 4 + 1  # one cloth mesh per recorded frame
     assert any("/geom" in c["path"] for c in cmds if c["type"] == "set_object")
+
+
+def test_recorder_built_before_the_reset_shows_the_scene(tmp_path):
+    """``make demo`` builds its recorder before the first reset, when MuJoCo has computed no pose
+    yet: the file's scene must still be the first frame's, every node a rotation of scale 1."""
+    from meshcat_html import animation_tracks, commands, is_rotation, static_transforms
+
+    from zipdpl.sim import UnzipEnv
+    from zipdpl.sim.rollout import run_episode
+    from zipdpl.sim.viewer import HtmlRecorder
+
+    env = UnzipEnv()  # a fresh one: never reset, geom_xmat all zeros
+    try:
+        rec = HtmlRecorder(env, every=5)
+        run_episode(env, ScriptedExpert(env), 0, "i", max_ticks=10, on_tick=rec.on_tick)
+        env.reset(seed=0, options={"bag_state": "i"})  # the same state again, as at tick 0
+        at_reset = {
+            f"/meshcat/zipdpl/{p}": env.data.geom_xpos[i].copy() for i, p in rec.viewer.geoms
+        }
+        path = rec.save(tmp_path / "t.html")
+        rec.close()
+    finally:
+        env.close()
+    cmds = commands(path)
+    static = static_transforms(cmds)
+    tracks = animation_tracks(cmds)
+    assert len(rec.frames) == 3  # the reset, tick 5, tick 10
+    for p, pos in at_reset.items():
+        m = static[p]
+        assert is_rotation(m[:3, :3]), p  # scale 1: not the zero matrix of an unstepped model
+        np.testing.assert_allclose(m[:3, 3], pos, atol=1e-9)  # frame 0 is the state after reset
+        q = tracks[p][".quaternion"]
+        assert len(q) == 3 and np.allclose(np.linalg.norm(q, axis=1), 1.0)
+        np.testing.assert_allclose(tracks[p][".position"][0], pos, atol=1e-9)
+    # and the animation moves: the hand's geoms are elsewhere at tick 10
+    moved = [p for p in at_reset if np.linalg.norm(tracks[p][".position"][-1] - at_reset[p]) > 1e-4]
+    assert len(moved) > 5
 
 
 def test_bench_command(capsys):

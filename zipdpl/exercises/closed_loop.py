@@ -129,7 +129,7 @@ def _check_rollout(fn, env, policy, n_model):
 
 
 def _rollout_cases(fn, env, policy, n_model):
-    from zipdpl.sim.expert import run_episode
+    from zipdpl.sim.rollout import run_episode
 
     toy = _Toy(env, let_go=6)
     hold = _Toy(env, let_go=None)

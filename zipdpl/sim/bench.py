@@ -5,7 +5,7 @@
 
 Runs episodes with a fixed action (hold the home pose, so only the simulator is timed, not a policy)
 and prints the wall time per episode, ticks/s, the real-time factor and the physics timestep. The
-target (issue 3) is <= 2 s per episode on one core (>= 5x real time). Set OMP_NUM_THREADS=1 to
+target is <= 2 s per episode on one core (>= 5x real time). Set OMP_NUM_THREADS=1 to
 measure one core. For the expert's success figures see ``python -m zipdpl.sim.report``.
 """
 

@@ -22,7 +22,8 @@ from tqdm import tqdm
 from zipdpl.data import save_demo
 from zipdpl.sim.bag_states import BAG_STATES
 from zipdpl.sim.env import EPISODE_TICKS, SCENE_VERSION, UnzipEnv
-from zipdpl.sim.expert import ScriptedExpert, run_episode
+from zipdpl.sim.expert import ScriptedExpert
+from zipdpl.sim.rollout import run_episode
 
 
 def record_demo(env: UnzipEnv, seed: int, bag_state: str) -> dict | None:

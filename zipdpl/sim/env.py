@@ -28,9 +28,8 @@ from zipdpl.sim.bag_states import BAG_STATES, BagCase, check_bag_state, sample_c
 from zipdpl.sim.tactile import TactileSensor
 from zipdpl.sim.zipper import S_START, TeethPath, Zipper, ZipperParams
 
-SCENE_VERSION = (
-    "1"  # bump whenever sim/*.xml or the physics in zipdpl/sim changes (stored in demos)
-)
+# bump whenever sim/*.xml or the physics in zipdpl/sim changes (stored in demos)
+SCENE_VERSION = "1"
 SCENE_XML = Path(__file__).resolve().parents[2] / "sim" / "unzip_scene.xml"
 
 CONTROL_HZ = 20  # the paper's 20 Hz
@@ -38,9 +37,8 @@ EPISODE_TICKS = 200  # 10 s, the paper's trial time
 LAW_EVERY = 5  # physics steps between updates of the zipper's resistance law (10 ms)
 ARM_JOINTS = tuple(f"joint{i}" for i in range(1, 8))
 GRIPPER_STROKE = 0.085  # m, Robotiq 2F-85
-JOINT_MARGIN = np.float32(
-    0.05
-)  # rad (m for the gripper): the observation space's slack beyond the limits
+# rad (m for the gripper): the observation space's slack beyond the limits
+JOINT_MARGIN = np.float32(0.05)
 SUCCESS_PROGRESS = 0.98  # opened to within 6 mm of the end stop
 DROP_NORMAL = 0.2  # N: a pad touching with less than this has let go
 DROP_TICKS = 3  # ... for 3 ticks (0.15 s) in a row: the puller is dropped
@@ -48,9 +46,8 @@ DROP_DISTANCE = 0.03  # m: puller centre this far from the tool centre point: dr
 SETTLE_STEPS = 120  # physics steps at reset while the fingers close on the puller (0.24 s)
 OPEN_START = 0.005  # m: gripper opening at the start of the settle (the puller is 3 mm thick)
 # Home pose: TCP 8 mm above and 8 mm ahead of the puller hinge at the slider's nominal start,
-# gripper
-# pointing down, fingers closing across the teeth. From TcpIK (ik.py); tests/sim/test_scene.py
-# checks it.
+# gripper pointing down, fingers closing across the teeth. From TcpIK (ik.py);
+# tests/sim/test_scene.py checks it.
 HOME_Q = np.array([0.017624, 0.568113, -0.362093, -1.540791, 0.218687, 1.072872, 1.173537])
 SLIDER_START = np.array([0.55, -0.14, 0.25])  # world, nominal place of the slider at progress 0
 

@@ -56,17 +56,17 @@ class ScriptedExpert:
 
     Like every policy here it accepts ``act(obs)``; it ignores the observation (it reads the
     simulator's privileged state instead). After ``act()``, ``q_cmd`` holds the (7,) arm joints
-    of its plan for the next tick, before the velocity feed-forward (zipdpl/blend.py labels with
-    them)."""
+    of its plan for the next tick, before the velocity feed-forward (zipdpl/research/blend.py
+    labels with them)."""
 
     def __init__(self, env, pull_speed: float = PULL_SPEED):
         self.env = env
         self.ik = TcpIK(env.model)
         m = env.model
-        # a position servo (force kp (target - q) - kv qdot) trails a moving target by kv / kp *
-        # qdot:
-        # the expert leads its targets by that much (velocity feed-forward, as a robot's own
-        # trajectory controller does), so that the hand follows the plan instead of lagging behind
+        # a position servo (force kp (target - q) - kv qdot) trails a moving target by
+        # kv / kp * qdot: the expert leads its targets by that much (velocity feed-forward, as a
+        # robot's own trajectory controller does), so that the hand follows the plan instead of
+        # lagging behind
         self.lead_time = -m.actuator_biasprm[:7, 2] / m.actuator_gainprm[:7, 0]  # (7,) s
         self.pull_speed = pull_speed
         self._episode = None
@@ -80,9 +80,9 @@ class ScriptedExpert:
             d.site_xmat[env.tcp_site].reshape(3, 3).copy(),
         )
         self.phi0 = z.puller_angle(d)
-        # the planned puller frame (on the path) differs from the real one by the slider's twist and
-        # sideways offset: plan in the real one, so that the first target is where the hand already
-        # is
+        # the planned puller frame (on the path) differs from the real one by the slider's twist
+        # and sideways offset: plan in the real one, so that the first target is where the hand
+        # already is
         self.s_cmd = z.slider_s(d)
         self.corr_pos, self.corr_rot = np.zeros(3), np.eye(3)
         plan_pos, plan_rot = self.puller_target(self.s_cmd, self.phi0)
@@ -136,9 +136,9 @@ class ScriptedExpert:
             if load < LOAD_HOLD:
                 self.s_cmd += v / CONTROL_HZ
             self.s_cmd = min(self.s_cmd, s_now + LEAD_MAX, S_END + END_PULL)
-        # pull along the teeth's local direction at the slider, the command s_cmd - s_now ahead of
-        # it
-        # (on a bent path a place further along the path would pull sideways, across the pads)
+        # pull along the teeth's local direction at the slider, the command s_cmd - s_now ahead
+        # of it (on a bent path a place further along the path would pull sideways, across the
+        # pads)
         p_pos, p_rot = self.puller_target(s_now, phi, lead=self.s_cmd - s_now)
         tcp_rot = p_rot @ self.grasp_rot
         tcp_pos = p_pos + p_rot @ self.grasp_pos
@@ -178,78 +178,10 @@ class StraightPull(ScriptedExpert):
         return self._send(self.ik.solve(self.q_cmd, tcp_pos, tcp_rot, iters=8))
 
 
-def check_noise(noise):
-    """A std of noise in rad must be a finite number >= 0."""
-    if (
-        isinstance(noise, bool)
-        or not isinstance(noise, int | float)
-        or not np.isfinite(noise)
-        or noise < 0
-    ):
-        raise ValueError(f"noise: expected a std in rad, a number >= 0, got {noise!r}")
-
-
-class NoisyCommands:
-    """``policy``'s arm joint targets plus Gaussian noise of std ``noise`` rad, drawn afresh each
-    tick from a generator seeded with ``seed``; the gripper target is left as it is. Used by the
-    noise study (zipdpl/sim/report.py) and for noisy demonstrations (zipdpl/dart.py)."""
-
-    def __init__(self, policy, noise: float, seed: int):
-        check_noise(noise)
-        self.policy, self.noise = policy, float(noise)
-        self.rng = np.random.default_rng(seed)
-
-    def reset(self):
-        if hasattr(self.policy, "reset"):
-            self.policy.reset()
+class StandStill:
+    """The bar below which a controller has learnt nothing: the arm held at its measured angles,
+    the gripper shut (as the policy's warm-up holds it). ``python -m zipdpl evaluate --stand-still``
+    runs it with the paper's protocol."""
 
     def act(self, obs) -> np.ndarray:
-        a = np.array(self.policy.act(obs), dtype=np.float32)  # (8,)
-        a[:7] += self.rng.normal(0.0, self.noise, 7).astype(np.float32)  # the arm only
-        return a
-
-
-def run_episode(
-    env, policy, seed: int, bag_state: str, record: bool = False, max_ticks: int | None = None
-) -> dict:
-    """Roll out ``policy`` (an object with ``act(obs)``, and ``reset()`` if it keeps a state) for
-    one trial; returns the summary (and the per-tick arrays when ``record``). ``max_ticks`` cuts
-    the trial short (tests, the fast mode)."""
-    obs, info = env.reset(seed=seed, options={"bag_state": bag_state})
-    if hasattr(policy, "reset"):
-        policy.reset()
-    frames = {
-        "image": [obs["image"]],
-        "tactile": [obs["tactile"]],
-        "joints": [obs["joints"]],
-        "action": [],
-        "load": [info["load"]],
-        "progress": [info["progress"]],
-    }
-    jammed_ticks = 0
-    while True:
-        a = policy.act(obs)
-        obs, reward, terminated, truncated, info = env.step(a)
-        jammed_ticks += info["jammed"]
-        if record:
-            for k in ("image", "tactile", "joints"):
-                frames[k].append(obs[k])
-            frames["action"].append(a)
-            frames["load"].append(info["load"])
-            frames["progress"].append(info["progress"])
-        if terminated or truncated or (max_ticks is not None and info["tick"] >= max_ticks):
-            break
-    out = {
-        "seed": seed,
-        "bag_state": bag_state,
-        "success": info["success"],
-        "progress": info["progress"],
-        "dropped": info["dropped"],
-        "load_max": info["load_max"],
-        "load_mean": info["load_mean"],
-        "jammed_ticks": jammed_ticks,
-        "ticks": info["tick"],
-    }
-    if record:
-        out["frames"] = frames
-    return out
+        return np.append(np.asarray(obs["joints"], np.float32)[:7], 0.0).astype(np.float32)

@@ -1,5 +1,4 @@
-"""The simulator's measured requirements (issue 3), over many seeds: the figures of
-docs/simulation.md.
+"""The simulator's measured requirements, over many seeds: the figures of docs/simulation.md.
 
     python -m zipdpl.sim.report               # 30 seeds per state (about 6 min on one core)
     python -m zipdpl.sim.report --seeds 5     # quicker
@@ -13,11 +12,10 @@ docs/simulation.md.
 3. Feedback is needed: one successful state-(i) expert demonstration, replayed open loop (the same
    joint targets tick by tick), in fresh seeds of each state; and the naive straight pull
    (expert.StraightPull) in each state.
-4. How precise the commands must be (``--noise STD ...``, only this study): the expert with
-   Gaussian noise of std STD rad added to each of its seven arm joint targets, drawn afresh each
-   tick. A learnt policy's errors are not independent from tick to tick, so this is a yardstick,
-   not a prediction (docs/results.md).
-The tests (tests/sim/test_requirements.py) check the same quantities at a few seeds.
+
+The tests (tests/sim/test_requirements.py) check the same quantities at a few seeds. How precise
+the commands must be (the expert with noisy arm targets) is a study of its own, measured and not a
+requirement: ``python -m zipdpl noise`` (zipdpl/research/noise.py).
 """
 
 import argparse
@@ -27,7 +25,8 @@ import time
 import numpy as np
 
 from zipdpl.sim.env import UnzipEnv
-from zipdpl.sim.expert import NoisyCommands, ScriptedExpert, StraightPull, run_episode
+from zipdpl.sim.expert import ScriptedExpert, StraightPull
+from zipdpl.sim.rollout import run_episode
 
 REPLAY_DEMO_SEED = (
     1000  # the state-(i) demonstration that is replayed (seed outside the test ranges)
@@ -108,18 +107,9 @@ def replay(env, actions, bag_state: str, seeds) -> list[dict]:
     return [run_episode(env, Replay(env, actions), s, bag_state) for s in seeds]
 
 
-def noise_tolerance(env, stds, bag_state: str, seeds) -> dict:
-    """{std: the trials' summaries} for the expert with noisy arm targets (see the docstring)."""
-    return {
-        std: [
-            run_episode(env, NoisyCommands(ScriptedExpert(env), std, s), s, bag_state)
-            for s in seeds
-        ]
-        for std in stds
-    }
-
-
-def _line(name, rs):
+def table_row(name, rs) -> str:
+    """One row of the report's table: ``name``, then the success rate, the mean progress, the
+    dropped pullers and the mean fingertip loads over the trials' summaries ``rs``."""
     ok = sum(r["success"] for r in rs)
     return (
         f"| {name} | {ok}/{len(rs)} ({100 * ok / len(rs):.0f} %) | "
@@ -134,39 +124,24 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m zipdpl.sim.report", description=__doc__.split("\n")[0]
     )
     p.add_argument("--seeds", type=int, default=30, help="seeds per bag state (0 .. n-1)")
-    p.add_argument(
-        "--noise",
-        type=float,
-        nargs="+",
-        metavar="STD",
-        help="only the command-noise study: the expert with noise of these stds (rad)",
-    )
     a = p.parse_args(argv)
     seeds = range(a.seeds)
     env = UnzipEnv()
     t = time.time()
-    if a.noise:
-        print(f"seeds 0..{a.seeds - 1} per bag state; noise on the 7 arm targets, each tick\n")
-        print("| noise std, bag state | success | mean progress | dropped | load max / mean (N) |")
-        print("|---|---|---|---|---|")
-        for st in ("i", "ii", "iii"):
-            for std, rs in noise_tolerance(env, a.noise, st, seeds).items():
-                print(_line(f"{1000 * std:g} mrad, ({st})", rs), flush=True)
-        print(f"\n{time.time() - t:.0f} s")
-        env.close()
-        return 0
     print(f"seeds 0..{a.seeds - 1} per bag state\n")
     print("| policy, bag state | success | mean progress | dropped | load max / mean (N) |")
     print("|---|---|---|---|---|")
     for st in ("i", "ii", "iii"):
-        print(_line(f"expert, ({st})", expert_success(env, st, seeds)), flush=True)
+        print(table_row(f"expert, ({st})", expert_success(env, st, seeds)), flush=True)
     for st in ("i", "ii", "iii"):
         rs = [run_episode(env, StraightPull(env), s, st) for s in seeds]
-        print(_line(f"straight pull 4.5 cm/s, ({st})", rs), flush=True)
+        print(table_row(f"straight pull 4.5 cm/s, ({st})", rs), flush=True)
     actions, demo_seed = state_i_demo(env)
     for st in ("i", "ii", "iii"):
         print(
-            _line(f"replay of (i) demo seed {demo_seed}, ({st})", replay(env, actions, st, seeds)),
+            table_row(
+                f"replay of (i) demo seed {demo_seed}, ({st})", replay(env, actions, st, seeds)
+            ),
             flush=True,
         )
     amb = ambiguity(env, seeds)

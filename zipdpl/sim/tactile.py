@@ -53,9 +53,7 @@ class TactileSensor:
                 for c in range(4):
                     self.finger_of[model.geom(f"taxel_{side}_{r}{c}").id] = f
         self.pad_body = [model.body("pad_l").id, model.body("pad_r").id]
-        self.normal_sign = np.array(
-            [1.0, -1.0]
-        )  # the skin's inward normal is -y (left), +y (right)
+        self.normal_sign = np.array([1.0, -1.0])  # skin's inward normal: -y (left), +y (right)
 
     def read(self, m: mujoco.MjModel, d: mujoco.MjData) -> PadReading:
         tactile = np.zeros((2, 4, 4, 3))

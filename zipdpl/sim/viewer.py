@@ -9,10 +9,15 @@
     # a self-contained HTML file that plays offline:
     record_html(env, policy, "out/episode.html", seed=0, bag_state="iii")
 
+    # or any trial of zipdpl.sim.rollout.run_episode, through its per-tick hook:
+    rec = HtmlRecorder(env, every=2)
+    run_episode(env, policy, seed=0, bag_state="iii", on_tick=rec.on_tick)
+    rec.save("out/episode.html")
+
 Every visible MuJoCo geom (robot, gripper, teeth, slider, puller, table) becomes a meshcat object
 whose transform is updated from the simulation; the two cloth panels are triangle meshes. meshcat
 animations move transforms and properties, not vertices, so the recorded animation holds one cloth
-mesh per frame and toggles its ``visible`` property (facts file). Static HTML: meshcat's
+mesh per frame and toggles its ``visible`` property. Static HTML: meshcat's
 ``static_html()``, the viewer bundled in; a page test must seek the animation itself
 (``viewer.animator.seek(t)``) because it does not advance under headless virtual time.
 """
@@ -26,6 +31,9 @@ import mujoco
 import numpy as np
 
 from zipdpl.atomic import write_text
+from zipdpl.checks import check_int
+from zipdpl.sim.env import CONTROL_HZ
+from zipdpl.sim.rollout import run_episode
 
 _ROT_Y_TO_Z = tf.rotation_matrix(np.pi / 2, [1, 0, 0])  # meshcat cylinders run along +y
 
@@ -74,9 +82,8 @@ class MeshcatViewer:
             elif typ in (int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_CYLINDER)):
                 node["s"].set_object(g.Cylinder(2 * size[1], size[0]), mat)
                 node["s"].set_transform(_ROT_Y_TO_Z)
-                if (
-                    typ == mujoco.mjtGeom.mjGEOM_CAPSULE
-                ):  # no capsule primitive: cylinder + 2 spheres
+                # meshcat has no capsule primitive: a cylinder and 2 spheres
+                if typ == mujoco.mjtGeom.mjGEOM_CAPSULE:
                     for k, z in (("a", size[1]), ("b", -size[1])):
                         node[k].set_object(g.Sphere(size[0]), mat)
                         node[k].set_transform(tf.translation_matrix([0, 0, z]))
@@ -97,6 +104,8 @@ class MeshcatViewer:
             np.concatenate(faces).astype(np.uint32) if faces else np.zeros((0, 3), np.uint32)
         )
         self.cloth_material = g.MeshLambertMaterial(color=0x33735A, side=2)  # both sides
+        if not np.any(env.data.geom_xmat):  # not yet reset or stepped: no poses computed yet
+            mujoco.mj_forward(m, env.data)  # (derived quantities only; the state is untouched)
         self.update()
 
     def _cloth(self) -> g.TriangularMeshGeometry:
@@ -122,23 +131,31 @@ class MeshcatViewer:
 
 
 class HtmlRecorder:
-    """Collects snapshots of ``env`` (one per ``snapshot()`` call) and writes them as one
-    self-contained meshcat HTML animation; several episodes can follow one another in one file.
+    """Collects snapshots of ``env`` and writes them as one self-contained meshcat HTML
+    animation; several trials can follow one another in one file.
 
-        rec = HtmlRecorder(env, framerate=10)
-        obs, info = env.reset(...); rec.snapshot()
-        ... env.step(...); rec.snapshot() ...
+        rec = HtmlRecorder(env, every=2)         # a frame every 2 ticks: 10 frames per second
+        run_episode(env, policy, 0, "i", on_tick=rec.on_tick)
         rec.save("out/episode.html")
+
+    ``snapshot()`` records a frame by hand.
     """
 
-    def __init__(self, env, framerate: int = 10, viewer: MeshcatViewer | None = None):
+    def __init__(self, env, every: int = 2, viewer: MeshcatViewer | None = None):
+        check_int("every", every, 1, what="(ticks per frame)")
         self.env = env
         self.own = viewer is None
         self.viewer = viewer or MeshcatViewer(env)
         self.root = self.viewer.vis["zipdpl"]
         self.root["cloth"].delete()
-        self.framerate = framerate
+        self.every = every
+        self.framerate = max(1, round(CONTROL_HZ / every))
         self.frames: list = []  # (cloth path, transforms)
+
+    def on_tick(self, tick: int, obs, info: dict, action):
+        """``run_episode``'s hook: a frame at the reset, every ``every`` ticks and at the end."""
+        if tick % self.every == 0 or info.get("done"):
+            self.snapshot()
 
     def snapshot(self):
         """Record the simulation's current state as the next frame."""
@@ -158,6 +175,10 @@ class HtmlRecorder:
                     fr["zipdpl"][p].set_transform(t)
                 for kk in {k - 1, k, k + 1} & set(range(len(frames))):
                     fr["zipdpl"][frames[kk][0]].set_property("visible", "boolean", kk == k)
+        # the scene as it stands before the animation plays (and where a page does not play it):
+        # the first frame, never the poses of a model that was not yet stepped
+        for p, t in frames[0][1] if frames else ():
+            self.root[p].set_transform(t)
         vis.set_animation(anim, play=True, repetitions=1)
         return write_text(path, vis.static_html())
 
@@ -168,7 +189,7 @@ class HtmlRecorder:
 
 def record_html(
     env,
-    policy,
+    controller,
     path,
     seed: int = 0,
     bag_state: str = "i",
@@ -176,22 +197,12 @@ def record_html(
     max_ticks: int | None = None,
     viewer: MeshcatViewer | None = None,
 ) -> Path:
-    """Run one episode with ``policy`` (an object with ``act(obs)``, e.g. ScriptedExpert(env)) and
-    write it as a self-contained meshcat HTML animation (one frame every ``every`` ticks) to
+    """Run one trial with ``controller`` (an object with ``act(obs)``, e.g. ScriptedExpert(env))
+    and write it as a self-contained meshcat HTML animation (one frame every ``every`` ticks) to
     ``path``."""
-    obs, _ = env.reset(seed=seed, options={"bag_state": bag_state})
-    if hasattr(policy, "reset"):
-        policy.reset()
-    rec = HtmlRecorder(env, framerate=20 // every, viewer=viewer)
-    rec.snapshot()
-    tick = 0
-    while True:
-        obs, r, term, trunc, info = env.step(policy.act(obs))
-        tick += 1
-        if tick % every == 0 or term or trunc:
-            rec.snapshot()
-        if term or trunc or (max_ticks is not None and tick >= max_ticks):
-            break
-    path = rec.save(path)
-    rec.close()
-    return path
+    rec = HtmlRecorder(env, every=every, viewer=viewer)
+    try:
+        run_episode(env, controller, seed, bag_state, max_ticks=max_ticks, on_tick=rec.on_tick)
+        return rec.save(path)
+    finally:
+        rec.close()

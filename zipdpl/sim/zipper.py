@@ -1,6 +1,6 @@
 """The zipper: teeth path, resistance law (opening, binding, jamming), gaping teeth.
 
-This is the physics the learning depends on (issue 3, "The zipper"). The slider rides in a track
+This is the physics the learning depends on. The slider rides in a track
 frame that follows the teeth path: along the teeth (``zip_slide``, its travel is the progress),
 sideways against the bag's compliance (``zip_lateral``), plus the bag's give along and up
 (``bag_along``, ``bag_lift``) and a small twist. Every control substep (10 ms) :meth:`Zipper.update`
@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-TEETH_LENGTH = 0.32  # m: a tote bag's zipper (issue: 25-40 cm)
+TEETH_LENGTH = 0.32  # m: a tote bag's zipper (tote bags: 25-40 cm)
 S_START = 0.02  # m: the slider starts 2 cm from the closed end (progress 0)
 S_END = 0.30  # m: the end stop, 2 cm before the open end (progress 1)
 N_SEGMENTS = 10  # teeth row segments per side (32 mm each), one cloth column each
@@ -64,13 +64,8 @@ class TeethPath:
 
     def __init__(self, origin, yaw: float, bend=None, n: int = 400):
         self.origin = np.asarray(origin, float)
-        c, s = (
-            np.cos(yaw + np.pi / 2),
-            np.sin(yaw + np.pi / 2),
-        )  # the teeth run along world +y at yaw 0
-        self.frame = np.array(
-            [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
-        )  # columns: along, across, up
+        c, s = np.cos(yaw + np.pi / 2), np.sin(yaw + np.pi / 2)  # teeth along world +y at yaw 0
+        self.frame = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])  # along, across, up
         u = np.linspace(0.0, TEETH_LENGTH * 1.3, n)  # beyond L: the path is cut at arc length L
         y = np.zeros_like(u) if bend is None else np.array([bend(x) for x in u])
         seg = np.hypot(np.diff(u), np.diff(y))

@@ -1,15 +1,16 @@
-"""Noisy demonstrations (zipdpl/dart.py): noise 0 is the expert's demo; the noise is the seeded
-Gaussian on the arm, by the expert's command equation; the labels are the expert's plan, by a loop
-written here; dropped rollouts are not kept; the command and its errors."""
+"""Noisy demonstrations (zipdpl/research/dart.py): noise 0 is the expert's demo; the noise is the
+seeded Gaussian on the arm, by the expert's command equation; the labels are the expert's plan, by a
+loop written here; dropped rollouts are not kept; the command and its errors."""
 
 import numpy as np
 import pytest
 
-from zipdpl.dart import collect_dart, dart_rollout
-from zipdpl.dart import main as dart_main
 from zipdpl.data import load_demo
+from zipdpl.research.dart import collect_dart, dart_rollout
+from zipdpl.research.dart import main as dart_main
+from zipdpl.research.noise import NoisyCommands
 from zipdpl.sim.collect import record_demo
-from zipdpl.sim.expert import NoisyCommands, ScriptedExpert
+from zipdpl.sim.expert import ScriptedExpert
 
 
 def test_noise_zero_is_the_expert_demo(env):
@@ -74,7 +75,7 @@ class OpenHand(ScriptedExpert):
 
 
 def test_a_dropped_rollout_is_not_kept(env, monkeypatch):
-    monkeypatch.setattr("zipdpl.dart.ScriptedExpert", OpenHand)
+    monkeypatch.setattr("zipdpl.research.dart.ScriptedExpert", OpenHand)
     r = dart_rollout(env, 1000, "i", 0.001)
     assert r["dropped"] and r["demo"] is None
 

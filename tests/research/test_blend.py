@@ -1,16 +1,17 @@
-"""Blended rollouts (zipdpl/blend.py): the mix by its equation, its two ends (beta 1 is the
+"""Blended rollouts (zipdpl/research/blend.py): the mix by its equation, its two ends (beta 1 is the
 expert's demo, beta 0 the policy alone, tick for tick), dropped rollouts not kept, the command."""
 
 import numpy as np
 import pytest
 from tiny import make_tiny_demos, tiny_checkpoint
 
-from zipdpl.blend import Blend, blended_rollout, collect_blended
-from zipdpl.blend import main as blend_main
 from zipdpl.data import load_demo
 from zipdpl.policy import Policy
+from zipdpl.research.blend import Blend, blended_rollout, collect_blended
+from zipdpl.research.blend import main as blend_main
 from zipdpl.sim.collect import record_demo
-from zipdpl.sim.expert import ScriptedExpert, run_episode
+from zipdpl.sim.expert import ScriptedExpert
+from zipdpl.sim.rollout import run_episode
 
 
 @pytest.fixture(scope="module")

@@ -1,12 +1,13 @@
 """Blended rollouts: the scripted expert corrects a trained policy on the policy's own states.
 
-Not in the paper: a remedy for what docs/results.md found. The 36 demonstrations come from a
-scripted expert that never errs, so they show no recoveries; the trained model's small errors
-take it, closed loop, to states no demo visits (the puller tilted in the grasp, the slider pushed
+Not in the paper, measured and not adopted (docs/research-log.md, "Expert corrections on the model's
+own states (DAgger)"): a remedy for what docs/results.md found. The 36 demonstrations come from a
+scripted expert that never errs, so they show no recoveries; the trained model's small errors take
+it, closed loop, to states no demo visits (the puller tilted in the grasp, the slider pushed
 sideways), and it drops or jams. DAgger (Ross, Gordon and Bagnell, "A reduction of imitation
-learning and structured prediction to no-regret online learning", AISTATS 2011) labels the
-learner's own states with the expert's actions; its first rounds mix the two, the expert's share
-being beta. Here the mix is per tick, on the command:
+learning and structured prediction to no-regret online learning", AISTATS 2011) labels the learner's
+own states with the expert's actions; its first rounds mix the two, the expert's share being beta.
+Here the mix is per tick, on the command:
 
     a_t = (1 - beta) * policy_t + beta * expert_t        (8,) joint targets, rad / m
 
@@ -38,19 +39,20 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from zipdpl.checks import check_int, check_number
 from zipdpl.data import save_demo
 from zipdpl.policy import Policy
 from zipdpl.sim.bag_states import BAG_STATES
 from zipdpl.sim.collect import demo_fields
 from zipdpl.sim.env import UnzipEnv
-from zipdpl.sim.expert import ScriptedExpert, run_episode
+from zipdpl.sim.expert import ScriptedExpert
+from zipdpl.sim.rollout import run_episode
 
 LABELS = ("expert", "executed")
 
 
 def _check_beta(beta):
-    if isinstance(beta, bool) or not isinstance(beta, int | float) or not 0.0 <= beta <= 1.0:
-        raise ValueError(f"beta: expected the expert's share, a number in [0, 1], got {beta!r}")
+    check_number("beta", beta, 0, 1, hi_open=False, what="the expert's share")
 
 
 def _check_labels(labels):
@@ -128,8 +130,7 @@ def save_rollouts(rollout, n: int, out, seed: int, prefix: str, progress_bar: bo
     """Rollout k = ``rollout(env, seed + k, bag state k)`` for k < ``n``, bag states in turn; each
     kept ``demo`` is written to ``out/{prefix}_{k:03d}_{state}_seed{seed + k}.npz``. Returns the
     summaries, with ``path`` (None for a dropped rollout)."""
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise ValueError(f"n: expected a number of rollouts >= 1, got {n!r}")
+    check_int("n", n, 1, what="(rollouts)")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     env = UnzipEnv()

@@ -1,29 +1,30 @@
 """Noisy demonstrations that the expert corrects (DART): small errors, and the way back from them.
 
-Not in the paper: a remedy for what docs/results.md found. The 36 demonstrations come from a
-scripted expert that never errs, so the trained model never sees how to come back from a small
-error of its own. DART (Laskey, Lee, Fox, Dragan and Goldberg, "DART: Noise injection for robust
-imitation learning", CoRL 2017) injects noise into the demonstrator's commands while it
-demonstrates, and labels each state with what the demonstrator would do there. Here:
+Not in the paper, measured and not adopted (docs/research-log.md, "Noisy demonstrations that the
+expert corrects (DART)"): a remedy for what docs/results.md found. The 36 demonstrations come from a
+scripted expert that never errs, so the trained model never sees how to come back from a small error
+of its own. DART (Laskey, Lee, Fox, Dragan and Goldberg, "DART: Noise injection for robust imitation
+learning", CoRL 2017) injects noise into the demonstrator's commands while it demonstrates, and
+labels each state with what the demonstrator would do there. Here:
 
     a_t = expert_t + n_t,   n_t ~ N(0, noise^2) on each of the 7 arm joints      (8,) rad / m
 
 is sent to the robot (the gripper's target as the expert's), and the demo's ``joints_target`` at
 t + 1 holds the expert's plan for tick t: its inverse kinematics for the path, before its velocity
-feed-forward, which aims back at the path from wherever the noise pushed the hand. Training on
-such demos (``python -m zipdpl train --data`` a folder holding them) therefore learns corrections
-as large as the noise, on states just off the expert's path. Unlike DAgger (zipdpl/blend.py) it
-needs no trained policy, and the corrections stay small.
+feed-forward, which aims back at the path from wherever the noise pushed the hand. Training on such
+demos (``python -m zipdpl train --data`` a folder holding them) therefore learns corrections as
+large as the noise, on states just off the expert's path. Unlike DAgger (zipdpl/research/blend.py)
+it needs no trained policy, and the corrections stay small.
 
     python -m zipdpl dart --noise 0.002 --n 36 --seed 4000 --out data/dart
 
 Bag states in equal shares (i, ii, iii, ...), rollout k on seed ``seed + k``, its noise drawn
 from a generator seeded with ``seed + k``. A rollout that drops the puller is not kept; the others
 are, opened or timed out, padded to 200 ticks. The expert tolerates about 2 mrad of such noise
-and fails most trials at 5 mrad (docs/results.md, ``python -m zipdpl.sim.report --noise``).
+and fails most trials at 5 mrad (``python -m zipdpl noise``, zipdpl/research/noise.py).
 
-It is a blended rollout (zipdpl/blend.py) with beta 0 whose "policy" is the noisy expert: the
-robot gets the noisy commands, and the blend's own expert, which sees the same states, gives the
+It is a blended rollout (zipdpl/research/blend.py) with beta 0 whose "policy" is the noisy expert:
+the robot gets the noisy commands, and the blend's own expert, which sees the same states, gives the
 labels.
 """
 
@@ -33,9 +34,10 @@ import time
 from functools import partial
 from pathlib import Path
 
-from zipdpl.blend import blended_rollout, print_summary, save_rollouts
+from zipdpl.research.blend import blended_rollout, print_summary, save_rollouts
+from zipdpl.research.noise import NoisyCommands, check_noise
 from zipdpl.sim.env import UnzipEnv
-from zipdpl.sim.expert import NoisyCommands, ScriptedExpert, check_noise
+from zipdpl.sim.expert import ScriptedExpert
 
 
 def dart_rollout(env: UnzipEnv, seed: int, bag_state: str, noise: float) -> dict:

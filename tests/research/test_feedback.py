@@ -1,0 +1,158 @@
+"""Feeding back the model's own joints (zipdpl/research/feedback.py): the forward is a closed loop
+of ``step`` with the joint inputs built here, gradients included; 0 is teacher forcing; training
+with ``TrainConfig.feedback`` uses it and resumes; the free-running error by a loop of steps."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+from tiny import tiny_checkpoint, tiny_config
+
+import zipdpl.research.feedback as feedback_mod
+from zipdpl.checkpoint import load_checkpoint, model_from_checkpoint, save_checkpoint
+from zipdpl.data import DemoDataset, find_demos, load_demo
+from zipdpl.model import VARIANTS, DeepPredictiveModel
+from zipdpl.research.feedback import forward_with_feedback, free_running_joint_error
+from zipdpl.train import train
+
+B, T = 2, 5
+
+
+def inputs(cfg, b=B, t=T, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    s = cfg.image_size
+    image = torch.rand(b, t, 3, s, s, generator=g)
+    tactile = torch.rand(b, t, 6, 4, 4, generator=g)
+    joints = torch.rand(b, t, cfg.joints, generator=g)
+    return image, tactile, joints
+
+
+def small(variant):
+    return dataclasses.replace(VARIANTS[variant], bins=50, hidden=16)
+
+
+@pytest.mark.parametrize("variant", "ACD")
+@pytest.mark.parametrize("feedback", [0.4, 1.0])
+def test_feedback_is_a_closed_loop_of_steps(variant, feedback):
+    # forward_with_feedback against a loop of step() that builds each joint input by hand:
+    # (1 - f) x the data + f x the previous step's prediction, from t = 1 on.
+    torch.manual_seed(2)
+    cfg = small(variant)
+    model = DeepPredictiveModel(cfg).eval()
+    image, tactile, joints = inputs(cfg, seed=2)
+    with torch.no_grad():
+        full = forward_with_feedback(model, image, tactile, joints, feedback)
+        state, prev = None, None
+        for t in range(T):
+            j = joints[:, t] if t == 0 else (1 - feedback) * joints[:, t] + feedback * prev
+            o = model.step(image[:, t], tactile[:, t], j, state)
+            state, prev = o.state, o.joints
+            for name in ("joints", "image", "tactile", "joint_logits", "predicted_points"):
+                a, b = getattr(full, name), getattr(o, name)
+                if a is None:
+                    assert b is None
+                    continue
+                torch.testing.assert_close(b, a[:, t], atol=1e-5, rtol=0, msg=f"{name} at t={t}")
+        teacher = model(image, tactile, joints)
+    # and it is not teacher forcing in disguise
+    assert (teacher.joints[:, 2:] - full.joints[:, 2:]).abs().max() > 1e-4
+
+    # gradients flow through the fed-back predictions: the same as the loop of steps, and not
+    # those of a loop that detaches each prediction before feeding it back
+    def grads(loss):
+        model.zero_grad()
+        loss.backward()
+        return torch.cat([p.grad.reshape(-1) for p in model.joint_head.parameters()])
+
+    def loop(detach):
+        state, prev = None, None
+        for t in range(T):
+            j = joints[:, t]
+            if t > 0:
+                j = (1 - feedback) * j + feedback * (prev.detach() if detach else prev)
+            o = model.step(image[:, t], tactile[:, t], j, state)
+            state, prev = o.state, o.joints
+        return prev.sum()
+
+    out = forward_with_feedback(model, image, tactile, joints, feedback)
+    g_full = grads(out.joints[:, -1].sum())
+    torch.testing.assert_close(g_full, grads(loop(detach=False)), atol=1e-5, rtol=1e-4)
+    assert (g_full - grads(loop(detach=True))).abs().max() > 1e-6
+
+
+def test_feedback_zero_is_teacher_forcing_and_checked():
+    torch.manual_seed(0)
+    cfg = small("D")
+    model = DeepPredictiveModel(cfg).eval()
+    image, tactile, joints = inputs(cfg)
+    with torch.no_grad():
+        a, b = (
+            forward_with_feedback(model, image, tactile, joints, 0.0),
+            model(image, tactile, joints),
+        )
+    assert torch.equal(a.joints, b.joints) and torch.equal(a.image, b.image)
+    for bad in (1.5, -0.1, True, "0.5"):
+        with pytest.raises(ValueError, match="feedback"):
+            forward_with_feedback(model, image, tactile, joints, bad)
+
+
+def test_free_running_joint_error_against_a_loop_of_steps(demos, tmp_path):
+    ck = load_checkpoint(tiny_checkpoint(demos, tmp_path, epochs=1))
+    model, bounds = model_from_checkpoint(ck)
+    files = find_demos(demos)
+    ds = DemoDataset(files, bounds=bounds)
+    err = free_running_joint_error(model, ds)
+    raw = np.stack([load_demo(f)["joints"] for f in files]).astype(np.float64)  # (N, T, 8)
+    hold = np.abs(raw[:, 1:] - raw[:, :1]).mean(axis=(0, 1))  # never moving, by hand
+    np.testing.assert_allclose(err["hold"], hold, rtol=1e-3, atol=1e-7)
+    # The model's part, by hand: step() through each demo on its own predicted joints.
+    b = ds.batch(range(len(ds)))
+    span = (bounds.joints_hi - bounds.joints_lo).numpy()
+    errs = []
+    with torch.no_grad():
+        state, j = None, b["joints"][:, 0]
+        for t in range(ds.length - 1):
+            o = model.step(b["image"][:, t], b["tactile"][:, t], j, state)
+            state, j = o.state, o.joints
+            errs.append(np.abs((o.joints - b["joints"][:, t + 1]).numpy() * span))
+    np.testing.assert_allclose(err["model"], np.mean(errs, axis=(0, 1)), rtol=1e-3, atol=1e-6)
+
+
+def test_feedback_training_uses_the_fed_back_forward_and_resumes(demos, tmp_path, monkeypatch):
+    """TrainConfig.feedback=f runs the training batches through ``forward_with_feedback`` (the
+    validation stays teacher-forced: the model's own forward); it is a saved setting, so resuming
+    with another one is refused; a run saved before the setting existed resumes as if it had the
+    default (0: teacher forcing)."""
+    seen = []
+    real_fb, real_forward = feedback_mod.forward_with_feedback, DeepPredictiveModel.forward
+
+    def spy_fb(model, image, tactile, joints, feedback, state=None):
+        seen.append(("fed back", "train" if model.training else "val", feedback))
+        return real_fb(model, image, tactile, joints, feedback, state)
+
+    def spy_forward(self, *args, **kw):
+        seen.append(("forward", "train" if self.training else "val"))
+        return real_forward(self, *args, **kw)
+
+    monkeypatch.setattr(feedback_mod, "forward_with_feedback", spy_fb)
+    monkeypatch.setattr(DeepPredictiveModel, "forward", spy_forward)
+    tiny_checkpoint(demos, tmp_path / "fb", epochs=1, feedback=0.5, val_demos=1, val_every=1)
+    monkeypatch.undo()
+    assert set(seen) == {("fed back", "train", 0.5), ("forward", "val")}
+    with pytest.raises(ValueError, match="changed settings .*feedback"):
+        train(
+            tiny_config(demos, tmp_path / "fb", epochs=2, val_demos=1, val_every=1),
+            resume=True,
+            progress_bar=False,
+        )
+    with pytest.raises(ValueError, match="feedback: expected a number in"):
+        train(tiny_config(demos, tmp_path / "bad", feedback=2.0), progress_bar=False)
+
+    # An older run: its saved settings lack "feedback".
+    old = tiny_checkpoint(demos, tmp_path / "old", epochs=1)
+    ckpt = load_checkpoint(old)
+    del ckpt["train_config"]["feedback"]
+    save_checkpoint(old, ckpt)
+    _, path = train(tiny_config(demos, tmp_path / "old", epochs=2), resume=True, progress_bar=False)
+    assert load_checkpoint(path)["epoch"] == 2

@@ -1,0 +1,78 @@
+"""Feeding back the model's own joints in training, and the free-running joint error.
+
+Not in the paper, measured and not adopted (docs/research-log.md, "Feeding back the model's own
+joints"). In training the joints the model takes are always the demonstrator's (teacher forcing,
+as the paper); in closed loop they are where the model's own last command sent the arm. Public
+trainers of this model family mix predictions into the inputs so that the model learns to run on
+its own output. With ``feedback`` F, from t = 1 on the model takes
+
+    joints_in_t = (1 - F) * joints_t + F * prediction_t         (B, M), in [0, 1]
+
+where prediction_t is its own prediction for t, made at t - 1; the gradient flows through it.
+F = 0 is teacher forcing. The images and tactility stay the data's. The CNNs still run over all
+frames at once; only the LSTM steps through time in Python (the cost: docs/training.md).
+
+    python -m zipdpl train --variant D --data data/demos --epochs 300 --seed 0 --val 0 \\
+        --feedback 0.5
+
+``TrainConfig.feedback`` (zipdpl/train.py) calls ``forward_with_feedback`` here; validation stays
+teacher-forced. ``free_running_joint_error`` measures how far the joints drift when they run free
+(F = 1), between the teacher-forced error and a closed-loop trial.
+"""
+
+import torch
+
+from zipdpl.checks import check_number
+from zipdpl.data import DemoDataset
+from zipdpl.model import DeepPredictiveModel, ModelOutput
+
+
+def check_feedback(feedback):
+    """The share of the model's own prediction must be a number in [0, 1]."""
+    check_number("feedback", feedback, 0, 1, hi_open=False)
+
+
+def forward_with_feedback(
+    model: DeepPredictiveModel, image, tactile, joints, feedback: float, state=None
+) -> ModelOutput:
+    """``model(image, tactile, joints, state)`` over whole sequences (B, T, ...), with the joint
+    input from t = 1 on mixed with the model's own prediction (module docstring); the same
+    outputs as ``forward``. ``feedback=0`` is ``forward`` itself."""
+    b, t = model._check_inputs(image, tactile, joints, sequence=True)
+    check_feedback(feedback)
+    if feedback == 0:  # teacher forcing (the paper): the LSTM over all T at once
+        return model(image, tactile, joints, state)
+    x, points, features = model._encode(image, tactile, joints, b, t)  # x: (B, T, n_in)
+    m0, m = 2 * model.cfg.num_points, model.cfg.joints  # the joints sit at x[..., m0 : m0 + m]
+    hs, outs = [], []
+    for i in range(t):
+        xi = x[:, i : i + 1]  # (B, 1, n_in)
+        if i > 0:  # the method: (1 - F) x the data + F x the prediction made at i - 1
+            mixed = (1 - feedback) * joints[:, i : i + 1] + feedback * outs[-1][0]  # (B, 1, M)
+            xi = torch.cat([xi[..., :m0], mixed, xi[..., m0 + m :]], dim=-1)  # (B, 1, n_in)
+        hi, state = model.lstm(xi, state)  # (B, 1, hidden)
+        hs.append(hi)
+        outs.append(model._joint_head(hi))  # (B, 1, M), (B, 1, M, J) or None
+    h = torch.cat(hs, dim=1)  # (B, T, hidden)
+    logits = None if outs[0][1] is None else torch.cat([o[1] for o in outs], dim=1)  # (B,T,M,J)
+    joint_out = (torch.cat([o[0] for o in outs], dim=1), logits)  # (B, T, M), ...
+    return model._decode(h, state, points, features, b, t, joint_out)
+
+
+@torch.no_grad()
+def free_running_joint_error(model: DeepPredictiveModel, dataset: DemoDataset) -> dict:
+    """The joints run free: from t = 1 on the model takes its own joint prediction instead of the
+    demo's (``feedback=1``), while the images and tactility stay the demo's. Returns the mean over
+    demos and ticks of |prediction for t+1 - joints at t+1| per joint, in rad (m for the gripper),
+    and the same for "holding" the joints of t = 0 (a model that never moves). Between the
+    teacher-forced error (``zipdpl.train.next_step_joint_error``) and a closed-loop trial: errors
+    add up as they would on the robot, but the camera and the fingertips do not see them."""
+    model.eval()
+    b = dataset.batch(range(len(dataset)))
+    tac = b["tactile"] if model.cfg.use_tactile else None
+    o = forward_with_feedback(model, b["image"], tac, b["joints"], 1.0)
+    span = dataset.bounds.joints_hi - dataset.bounds.joints_lo  # [0, 1] -> rad, m
+    target = b["joints"][:, 1:] * span
+    pred = (o.joints[:, :-1] * span - target).abs().mean(dim=(0, 1))  # (8,)
+    hold = (b["joints"][:, :1] * span - target).abs().mean(dim=(0, 1))
+    return {"model": pred.tolist(), "hold": hold.tolist()}
