@@ -215,3 +215,17 @@ def test_stand_still_baseline_is_the_held_arm_through_the_same_protocol(env, tmp
     np.testing.assert_array_equal(a[:7], obs["joints"][:7])
     rc = evaluate_main(["--stand-still", "--trials", "1", "--states", "i", "--max-ticks", "5"])
     assert rc == 0 and "the arm held still" in capsys.readouterr().out
+
+
+def test_command_offset_is_the_checkpoints_offset_or_none(ckpts):
+    ckpt = load_checkpoint(ckpts["D"])
+    with_offset = Policy.from_checkpoint(ckpt)
+    assert torch.equal(with_offset.command_offset, ckpt["command_offset"].float())
+    assert torch.equal(
+        Policy.from_checkpoint(ckpt, use_command_offset=False).command_offset, torch.zeros(8)
+    )
+    model, bounds = model_from_checkpoint(ckpt)
+    with pytest.raises(ValueError, match="use_command_offset=False"):
+        Policy(model, bounds, command_offset=False)
+    with pytest.raises(ValueError, match="expected 8 finite values"):
+        Policy(model, bounds, command_offset=np.zeros(7))

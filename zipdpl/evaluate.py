@@ -67,7 +67,10 @@ def _init_worker(checkpoint, command_offset, max_ticks, warmup_ticks, smoothing=
         _worker["policy"], _worker["max_ticks"] = StandStill(), max_ticks
         return
     policy = Policy.from_checkpoint(
-        checkpoint, command_offset=command_offset, keep_history=False, warmup_ticks=warmup_ticks
+        checkpoint,
+        use_command_offset=command_offset,
+        keep_history=False,
+        warmup_ticks=warmup_ticks,
     )
     if smoothing:  # a study, measured and not adopted (zipdpl/research/smoothing.py)
         from zipdpl.research.smoothing import SmoothedPolicy

@@ -24,7 +24,8 @@ training set's mean of action_t - joints_{t+1}, is added to each target. For the
 1.2 mrad (stiff position servos). For the gripper it is -3.0 mm: the demos command it shut (0 mm)
 while its fingers stop on the 3 mm puller, so the measured opening the model predicts, sent as a
 target as is, would hold the puller with no force and drop it. The offset restores the demos'
-command. ``Policy(..., command_offset=False)`` turns it off for the experiment.
+command. ``Policy.from_checkpoint(..., use_command_offset=False)`` turns it off for the
+experiment.
 
 A second one: **the warm-up**. For the first ``warmup_ticks`` ticks (default 5, 0.25 s) the robot
 holds its pose (the targets are the measured joints, the gripper shut) while the model steps
@@ -50,6 +51,24 @@ from zipdpl.model import DeepPredictiveModel
 WARMUP_TICKS = 5  # see the module docstring
 
 
+def _offset(command_offset) -> torch.Tensor:
+    """The command offset as an (8,) float32 tensor (zeros for None)."""
+    if command_offset is None:
+        return torch.zeros(8)
+    if isinstance(command_offset, bool):
+        raise ValueError(
+            "command_offset: expected the (8,) offset or None, got a bool (to leave a "
+            "checkpoint's offset out: Policy.from_checkpoint(..., use_command_offset=False))"
+        )
+    off = torch.as_tensor(command_offset, dtype=torch.float32)
+    if off.shape != (8,) or not torch.isfinite(off).all():
+        raise ValueError(
+            f"command_offset: expected 8 finite values (7 arm joints in rad, the gripper in m), "
+            f"got shape {tuple(off.shape)}"
+        )
+    return off
+
+
 class Policy:
     """A trained ``DeepPredictiveModel`` as a 20 Hz controller: ``reset()``, then ``act(obs)``."""
 
@@ -62,10 +81,11 @@ class Policy:
         name: str = "",
         warmup_ticks: int = WARMUP_TICKS,
     ):
+        """``command_offset``: the (8,) offset added to each target (rad, m), as a checkpoint
+        stores it; None: no offset."""
         self.model = model.eval().cpu()
         self.bounds = bounds
-        off = torch.zeros(8) if command_offset is None else torch.as_tensor(command_offset)
-        self.command_offset = off.float().reshape(8)
+        self.command_offset = _offset(command_offset)  # (8,) float32 tensor
         self.keep_history = keep_history
         self.name = name
         self.warmup_ticks = check_int("warmup_ticks", warmup_ticks, 0)
@@ -73,16 +93,17 @@ class Policy:
 
     @classmethod
     def from_checkpoint(
-        cls, source, variant: str | None = None, command_offset: bool = True, **kwargs
+        cls, source, variant: str | None = None, use_command_offset: bool = True, **kwargs
     ) -> "Policy":
         """``source``: a checkpoint's path (loaded safely, weights only) or a checkpoint dict
         already loaded (``zipdpl.checkpoint.load_checkpoint``). ``variant`` (e.g. "D"), if given,
-        must match."""
+        must match. ``use_command_offset=False``: send the predictions without the checkpoint's
+        command offset (module docstring)."""
         ckpt, path = as_checkpoint(source)
         if variant is not None and ckpt["variant"] != variant:
             raise ValueError(f"{path}: checkpoint of variant {ckpt['variant']}, expected {variant}")
         model, bounds = model_from_checkpoint(ckpt, path)
-        off = ckpt.get("command_offset") if command_offset else None
+        off = ckpt.get("command_offset") if use_command_offset else None
         return cls(model, bounds, off, name=f"{ckpt['variant']} ({Path(path).name})", **kwargs)
 
     def reset(self):
