@@ -4,23 +4,37 @@
         torch.save(payload, tmp)
 
 The data goes to a temporary file in the target's folder, which then replaces the target in one
-``os.replace``. An interrupted run leaves the old file (or none), never a half-written one, and
-no temporary file behind. Demos, checkpoints, logs, evaluation results and the demo's outputs are
-all written this way.
+``os.replace``. An interrupted run leaves the old file (or none), never a half-written one.
+Demos, checkpoints, logs, evaluation results and the demo's outputs are all written this way.
+
+The temporary file is hidden and named so that no pattern for the finished files matches it:
+``.demo_000_i_seed0.npz.k2j4h1x9.tmp`` for ``demo_000_i_seed0.npz``, not ``*.npz``. A run killed
+between the write and the rename (``kill -9``, a power cut) can still leave one behind;
+``is_temporary`` recognises it, and ``zipdpl.data.find_demos`` skips and reports it.
+
+``check_writable`` refuses an output path that cannot be written (a folder, a path under a
+file, a folder without write permission), for commands to call before the long work.
 """
 
 import os
+import re
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
+TEMP_MARK = ".tmp"
+# ``.NAME.XXXXXXXX.tmp`` (8 random characters from tempfile), with an optional extension after it
+# (``.tmp.png``). Leftovers of older versions were not hidden and ended in ``.tmp.npz``.
+_TEMP_NAME = re.compile(r"^.+\.[a-z0-9_]{8}\.tmp(\.[A-Za-z0-9]+)?$")
+
 
 @contextmanager
-def atomic_path(path, suffix: str = ".tmp"):
-    """Yield a temporary path beside ``path``; on leaving without error it becomes ``path``."""
+def atomic_path(path, suffix: str = ""):
+    """Yield a temporary path beside ``path``; on leaving without error it becomes ``path``.
+    ``suffix`` is added after ``.tmp`` for writers that need an extension (``.png``)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=suffix, dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=TEMP_MARK + suffix, dir=path.parent)
     os.close(fd)
     try:
         yield tmp
@@ -34,8 +48,31 @@ def atomic_path(path, suffix: str = ".tmp"):
         raise
 
 
+def is_temporary(path) -> bool:
+    """True for a temporary file of ``atomic_path`` (this version's or an older one's) that an
+    interrupted write left behind."""
+    return bool(_TEMP_NAME.match(Path(path).name))
+
+
 def write_text(path, text: str) -> Path:
     """Write ``text`` to ``path`` atomically; returns the path."""
     with atomic_path(path) as tmp:
         Path(tmp).write_text(text)
     return Path(path)
+
+
+def check_writable(name: str, path) -> Path:
+    """Refuse an output ``path`` that cannot be written, naming the argument ``name``: a folder,
+    a path below a file, or a folder without write permission. Call it before the work whose
+    results go there; nothing is created."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{name}: {path} is a folder; expected a file name, e.g. {path}/out.json")
+    folder = path.parent
+    while not folder.exists():  # the nearest folder that exists ("/" always does)
+        folder = folder.parent
+    if not folder.is_dir():
+        raise ValueError(f"{name}: cannot write {path}: {folder} is a file, not a folder")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise ValueError(f"{name}: cannot write {path}: no permission to write in {folder}")
+    return path

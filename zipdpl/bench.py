@@ -28,11 +28,13 @@ import json
 import os
 import platform
 import statistics
+import sys
 import time
 
 import torch
 
-from zipdpl.atomic import write_text
+from zipdpl.atomic import check_writable, write_text
+from zipdpl.checks import check_int
 from zipdpl.losses import combined_loss
 from zipdpl.model import VARIANTS, DeepPredictiveModel, ModelOutput, count_parameters
 from zipdpl.perf import keep_freed_memory
@@ -106,6 +108,8 @@ def time_step(variant="D", ticks=200, seed=0):
 
 def bench_model(variant="D", repeats=3, sequences=36, steps=200, batch=18) -> dict:
     """All ``bench model`` figures as a dict."""
+    for name, value in dict(repeats=repeats, sequences=sequences, steps=steps, batch=batch).items():
+        check_int(name, value)
     keep_freed_memory()  # as training does (zipdpl/perf.py)
 
     def median_of(fn):
@@ -138,6 +142,8 @@ def bench_policy(checkpoint=None, ticks: int = 200) -> dict:
     from zipdpl.sim.expert import ScriptedExpert
 
     checkpoint = checkpoint or SHIPPED
+    check_int("ticks", ticks, 10)
+    policy = Policy.from_checkpoint(checkpoint, keep_history=False)  # refused before any work
     env = UnzipEnv()
     obs, _ = env.reset(seed=1000, options={"bag_state": "i"})
     frames = [obs]
@@ -148,7 +154,6 @@ def bench_policy(checkpoint=None, ticks: int = 200) -> dict:
         if term or trunc:
             break
     env.close()
-    policy = Policy.from_checkpoint(checkpoint, keep_history=False)
     out = {"checkpoint": str(checkpoint), "ticks": len(frames)}
     threads = torch.get_num_threads()
     for label, n in (("default", threads), ("1 thread", 1)):
@@ -179,6 +184,8 @@ def bench_eval(checkpoint=None, trials: int = 2, workers: int | None = None) -> 
 
     checkpoint = checkpoint or SHIPPED
     workers = workers or os.cpu_count() or 1
+    check_int("trials", trials)
+    check_int("workers", workers)
     out = {"checkpoint": str(checkpoint), "trials_per_state": trials, "runs": []}
     for w in sorted({1, workers}):
         t0 = time.perf_counter()
@@ -267,8 +274,6 @@ def main(argv=None) -> int:
     parser.add_argument("--batch", type=int, default=18, help="sequences per batch")
     parser.add_argument("--json", help="also write the figures to this JSON file")
     args, rest = parser.parse_known_args(argv)
-    if args.what == "all":
-        return _bench_all(args, parser)
     if args.what == "sim":
         try:
             from zipdpl.sim import bench as sim_bench
@@ -277,16 +282,39 @@ def main(argv=None) -> int:
         return sim_bench.main(rest)
     if rest:
         parser.error(f"unrecognized arguments: {' '.join(rest)}")
-    if args.what == "policy":
-        r = bench_policy(args.checkpoint)
-        print_policy_report(r)
-    elif args.what == "eval":
-        r = bench_eval(args.checkpoint, args.trials)
-        print_eval_report(r)
-    else:
-        r = _bench_model(args)
+    try:
+        check_args(args)  # every flag, before minutes of benchmarks
+    except ValueError as e:
+        parser.error(str(e))
+    try:
+        if args.what == "all":
+            return _bench_all(args, parser)
+        if args.what == "policy":
+            r = bench_policy(args.checkpoint)
+            print_policy_report(r)
+        elif args.what == "eval":
+            r = bench_eval(args.checkpoint, args.trials)
+            print_eval_report(r)
+        else:
+            r = _bench_model(args)
+    except ValueError as e:
+        print(f"zipdpl bench: {e}", file=sys.stderr)
+        return 2
     _write_json(args.json, r)
     return 0
+
+
+def check_args(args) -> None:
+    """Refuse a bad flag of ``bench`` before any benchmark runs: sizes, the checkpoint (read and
+    checked), the JSON output path."""
+    for name in ("trials", "repeats", "sequences", "steps", "batch"):
+        check_int(f"--{name}", getattr(args, name))
+    if args.checkpoint is not None and args.what in ("all", "policy", "eval"):
+        from zipdpl.checkpoint import load_checkpoint
+
+        load_checkpoint(args.checkpoint)
+    if args.json is not None:
+        check_writable("--json", args.json)
 
 
 def _bench_model(args) -> dict:

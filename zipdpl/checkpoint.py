@@ -16,17 +16,26 @@ A checkpoint is a dict of plain tensors and Python values (``torch.save``), read
 - ``optimizer``, ``rng``, ``torch_rng``: the states a resumed run needs, dropped by
   ``release_checkpoint`` (a third of the size; what is committed and what the policy loads).
 
+``load_checkpoint`` checks what it reads before anything uses it, and names the file and the key
+in every refusal: a file that is not torch's zip format, one holding Python objects beyond
+tensors and plain values (never loaded: a pickle can run code), a ``model`` that is not a dict of
+finite tensors, a ``command_offset`` that is not 8 finite values, a ``variant`` that its
+``config`` contradicts (labelled A, configured as D).
+
 Plumbing, not the paper's method.
 """
 
 import dataclasses
+import pickle
+import re
+import zipfile
 from pathlib import Path
 
 import torch
 
 from zipdpl.atomic import atomic_path
 from zipdpl.data import Bounds
-from zipdpl.model import DeepPredictiveModel, ModelConfig
+from zipdpl.model import VARIANTS, DeepPredictiveModel, ModelConfig
 
 RUN_CHECKPOINT = "checkpoint.pt"  # the file name of the latest checkpoint in a run folder
 SHIPPED = Path(__file__).resolve().parents[1] / "data" / "sample" / "checkpoints" / "D.pt"
@@ -59,23 +68,99 @@ def save_checkpoint(path, payload: dict) -> Path:
 
 
 def load_checkpoint(path, map_location="cpu") -> dict:
-    """Read a checkpoint safely (``weights_only=True``: no code runs) and check its contents."""
+    """Read a checkpoint safely (``weights_only=True``: no code runs) and check its contents
+    (``check_contents``)."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: no such checkpoint file")
+    if not zipfile.is_zipfile(path):  # torch.save writes a zip archive
+        with open(path, "rb") as f:
+            head = f.read(16)
+        raise ValueError(
+            f"{path}: not a readable zipdpl checkpoint (corrupted, truncated or foreign): not the "
+            f"zip archive that torch.save writes (it begins {head!r})"
+        )
     try:
         ckpt = torch.load(path, map_location=map_location, weights_only=True)
-    except Exception as e:  # corrupted, truncated, foreign, or containing arbitrary objects
+    except pickle.UnpicklingError as e:  # objects beyond tensors and plain values: refused
+        found = re.search(r"GLOBAL (\S+)", str(e))
+        what = f" ({found.group(1)})" if found else ""
+        raise ValueError(
+            f"{path}: not a readable zipdpl checkpoint: it holds Python objects{what} beyond "
+            "tensors and plain values, which loading could run as code: refused (a file from an "
+            "untrusted source must not be loaded by any other means either). A checkpoint that "
+            "python -m zipdpl train wrote holds none"
+        ) from None
+    except Exception as e:  # corrupted or truncated
         msg = str(e).splitlines()[0] if str(e) else type(e).__name__
         raise ValueError(
             f"{path}: not a readable zipdpl checkpoint (corrupted, truncated or foreign): {msg}"
         ) from None
+    return check_contents(ckpt, path)
+
+
+def check_contents(ckpt, path="checkpoint") -> dict:
+    """Refuse a checkpoint dict whose contents the policy, evaluation or a resumed run could not
+    use, naming ``path`` and the key; returns ``ckpt``. ``load_checkpoint`` calls it."""
     if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
         raise ValueError(f"{path}: not a zipdpl checkpoint (no 'format': '{FORMAT}')")
     missing = [k for k in REQUIRED_KEYS if k not in ckpt]
     if missing:
         raise ValueError(f"{path}: checkpoint lacks {missing}")
+    variant, config = ckpt["variant"], ckpt["config"]
+    if variant not in VARIANTS:
+        raise ValueError(f"{path}: 'variant' is {variant!r}, expected one of {sorted(VARIANTS)}")
+    if not isinstance(config, dict):
+        raise ValueError(f"{path}: 'config' should be a dict, got {type(config).__name__}")
+    epoch = ckpt["epoch"]
+    if isinstance(epoch, bool) or not isinstance(epoch, int) or epoch < 0:
+        raise ValueError(f"{path}: 'epoch' should be an integer >= 0, got {epoch!r}")
+    weights = ckpt["model"]
+    if not isinstance(weights, dict) or not all(
+        isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in weights.items()
+    ):
+        raise ValueError(
+            f"{path}: 'model' should be a state dict (parameter name -> tensor), got "
+            f"{type(weights).__name__}"
+        )
+    for k, v in weights.items():
+        if v.dtype.is_floating_point and not torch.isfinite(v).all():
+            raise ValueError(f"{path}: weights {k!r} contain NaN or inf")
+    if not isinstance(ckpt["bounds"], dict):
+        raise ValueError(f"{path}: 'bounds' should be a dict of tensors")
+    off = ckpt.get("command_offset")
+    if off is not None:
+        ok = isinstance(off, torch.Tensor) and off.dtype.is_floating_point
+        if not ok or tuple(off.shape) != (8,) or not torch.isfinite(off).all():
+            shape = tuple(off.shape) if isinstance(off, torch.Tensor) else type(off).__name__
+            raise ValueError(
+                f"{path}: 'command_offset' should be 8 finite floats (7 arm joints in rad, the "
+                f"gripper in m), got {shape}" + (" with NaN or inf" if shape == (8,) else "")
+            )
+    _check_variant(ckpt, path)
     return ckpt
+
+
+VARIANT_FIELDS = ("use_smt", "use_tactile", "tactile_encoder")
+"""The ModelConfig fields in which the paper's models A-E differ."""
+
+
+def _check_variant(ckpt: dict, path):
+    """The config must be the variant's in ``VARIANT_FIELDS``, apart from what the run's
+    ``train_config`` says it overrode (``--set use_smt=False``)."""
+    variant, config = ckpt["variant"], ckpt["config"]
+    train_config = ckpt.get("train_config")
+    overrides = train_config.get("overrides", {}) if isinstance(train_config, dict) else {}
+    want = VARIANTS[variant]
+    for name in VARIANT_FIELDS:
+        if name == "tactile_encoder" and not config.get("use_tactile", True):
+            continue  # no tactility: the encoder is not built
+        expected = overrides.get(name, getattr(want, name))
+        if name in config and config[name] != expected:
+            raise ValueError(
+                f"{path}: labelled variant {variant}, but its config has {name}={config[name]!r} "
+                f"where variant {variant} has {expected!r}: a mislabelled or altered checkpoint"
+            )
 
 
 def release_checkpoint(src, dst) -> Path:
@@ -90,8 +175,14 @@ def release_checkpoint(src, dst) -> Path:
 
 
 def model_from_checkpoint(ckpt: dict, path="checkpoint") -> tuple[DeepPredictiveModel, Bounds]:
-    """The model (in eval mode, on CPU) and the data bounds stored in a loaded checkpoint."""
-    cfg = config_from_dict(ckpt["config"])
+    """The model (in eval mode, on CPU) and the data bounds stored in a loaded checkpoint (its
+    contents checked again: ``ckpt`` may be a dict that was changed after loading)."""
+    check_contents(ckpt, path)
+    try:
+        cfg = config_from_dict(ckpt["config"])
+        bounds = Bounds.from_dict(ckpt["bounds"])
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{path}: {e}") from None
     model = DeepPredictiveModel(cfg)
     try:
         model.load_state_dict(ckpt["model"])
@@ -100,7 +191,7 @@ def model_from_checkpoint(ckpt: dict, path="checkpoint") -> tuple[DeepPredictive
             f"{path}: weights do not fit the stored config of variant {ckpt['variant']}: "
             f"{str(e).splitlines()[0]} ..."
         ) from None
-    return model.eval(), Bounds.from_dict(ckpt["bounds"])
+    return model.eval(), bounds
 
 
 def checkpoint_name(ckpt: dict) -> str:

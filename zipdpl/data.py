@@ -18,18 +18,22 @@ A demo holds T ticks (T = 200: 10 s at 20 Hz, the paper's sequences) of
 - scalars: ``bag_state`` (str), ``seed`` (int), ``success`` (bool), ``final_progress`` (float),
   ``scene_version`` (str)
 
-Writing goes to a temporary file in the same folder, then ``os.replace``: an interrupted run leaves
-no half-written demo. Loading never unpickles (``allow_pickle=False``) and checks every field's
-shape and dtype; a truncated, foreign or malformed file raises ``ValueError`` naming the file and
-the field.
+Writing goes to a hidden temporary file in the same folder, then ``os.replace``
+(zipdpl/atomic.py): an interrupted run leaves no half-written demo, and ``find_demos`` skips and
+reports a temporary file that a killed run left behind. Loading never unpickles
+(``allow_pickle=False``), reads each field's header before its data (a header that claims more
+than the file holds is refused before any memory is taken) and checks every field's shape and
+dtype and every scalar's type; a truncated, foreign or malformed file raises ``ValueError``
+naming the file and the field.
 """
 
+import sys
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from zipdpl.atomic import atomic_path
+from zipdpl.atomic import atomic_path, is_temporary
 
 #: field -> (shape with None for the time axis, dtype kind); the time axis must agree across fields
 ARRAY_FIELDS = {
@@ -49,6 +53,12 @@ SCALAR_FIELDS = {
     "final_progress": float,
     "scene_version": str,
 }
+#: the numpy dtype kinds each scalar type may be stored as (a bool is not read from a string)
+_SCALAR_KINDS = {str: ("U", "a string"), int: ("iu", "an integer"), bool: ("b", "a bool")}
+_SCALAR_KINDS[float] = ("iuf", "a number")
+MAX_TICKS = 10_000
+"""Most ticks a demo may hold (500 s at 20 Hz; the paper's are 200): a bound on the memory a file
+can ask for (its images: 123 MB) whatever its headers claim."""
 
 
 def save_demo(path, **fields) -> Path:
@@ -56,8 +66,8 @@ def save_demo(path, **fields) -> Path:
     path = Path(path)
     _check(fields, path)
     arrays = {k: np.asarray(v) for k, v in fields.items()}
-    with atomic_path(path, suffix=".tmp.npz") as tmp:
-        np.savez_compressed(tmp, **arrays)
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:  # a file object: no ".npz" appended
+        np.savez_compressed(f, **arrays)
     return path
 
 
@@ -67,27 +77,68 @@ def load_demo(path) -> dict:
     if not path.is_file():
         raise ValueError(f"{path}: no such demo file")
     try:
+        _check_headers(path)
         with np.load(path, allow_pickle=False) as z:
             out = {k: z[k] for k in z.files}
     except (zipfile.BadZipFile, EOFError, OSError, ValueError) as e:
+        if str(e).startswith(f"{path}:"):
+            raise
         raise ValueError(
             f"{path}: not a readable demo .npz (truncated or foreign file): {e}"
         ) from None
-    for k, typ in SCALAR_FIELDS.items():
+    for k in SCALAR_FIELDS:
         if k in out:
-            if out[k].shape != ():
-                raise ValueError(
-                    f"{path}: field {k!r} should be a scalar, has shape {out[k].shape}"
-                )
-            out[k] = typ(out[k].item())
+            out[k] = _scalar(path, k, out[k])
     _check(out, path)
     return out
+
+
+def _check_headers(path: Path):
+    """Read the header of every array in the .npz and refuse, before its data is read, one that
+    claims more bytes than the file holds for it, or more than ``MAX_TICKS`` ticks."""
+    with zipfile.ZipFile(path) as zf:
+        for info in zf.infolist():
+            key = info.filename.removesuffix(".npy")
+            with zf.open(info) as f:
+                version = np.lib.format.read_magic(f)
+                if version == (1, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_1_0(f)
+                elif version == (2, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_2_0(f)
+                else:
+                    raise ValueError(f"{path}: field {key!r} has .npy format {version}")
+                header = f.tell()
+            if key in ARRAY_FIELDS or key in OPTIONAL_ARRAY_FIELDS:
+                if shape and shape[0] > MAX_TICKS:
+                    raise ValueError(
+                        f"{path}: field {key!r} claims shape {shape}: more than {MAX_TICKS} ticks"
+                    )
+            size = int(np.prod(shape, dtype=np.float64)) * dtype.itemsize
+            if dtype.hasobject or size != info.file_size - header:
+                raise ValueError(
+                    f"{path}: field {key!r} claims shape {shape} of {dtype} ({size:,} bytes), "
+                    f"but the file holds {info.file_size - header:,} bytes for it: corrupted"
+                )
+
+
+def _scalar(path: Path, key: str, a: np.ndarray):
+    """A scalar field as its Python type (``SCALAR_FIELDS``), refused where it is stored as
+    another kind of value: "False" (a string) is not a bool, "abc" not a seed."""
+    typ = SCALAR_FIELDS[key]
+    kinds, expected = _SCALAR_KINDS[typ]
+    if a.shape != ():
+        raise ValueError(f"{path}: field {key!r} should be a scalar, has shape {a.shape}")
+    if a.dtype.kind not in kinds:
+        raise ValueError(f"{path}: field {key!r} should be {expected}, got {a.dtype} {a.item()!r}")
+    return typ(a.item())
 
 
 def _check(fields: dict, path: Path):
     missing = [k for k in (*ARRAY_FIELDS, *SCALAR_FIELDS) if k not in fields]
     if missing:
         raise ValueError(f"{path}: missing field(s) {missing}")
+    for k in SCALAR_FIELDS:
+        _scalar(path, k, np.asarray(fields[k]))
     t = None
     present = {k: v for k, v in OPTIONAL_ARRAY_FIELDS.items() if k in fields}
     for k, (shape, dtype) in {**ARRAY_FIELDS, **present}.items():
@@ -132,15 +183,32 @@ MARGIN = 0.1
 loop, the robot may go slightly beyond the demos, and sigmoid outputs cannot reach 0 or 1."""
 
 
+def demo_files(folder) -> tuple[list[Path], list[Path]]:
+    """(demo files, stale temporary files) in ``folder``, each sorted: ``*.npz`` apart from what
+    an interrupted atomic write left behind (zipdpl/atomic.py)."""
+    found = sorted(Path(folder).glob("*.npz"))
+    stale = sorted(p for p in Path(folder).glob("*.tmp*") if is_temporary(p))
+    return [f for f in found if not is_temporary(f)], stale
+
+
 def find_demos(folder) -> list[Path]:
-    """The demo files (``*.npz``) in ``folder``, sorted; a clear error if missing or empty."""
+    """The demo files (``*.npz``) in ``folder``, sorted; a clear error if missing or empty.
+    Temporary files that an interrupted write left behind are skipped, with a line on stderr
+    that names them."""
     folder = Path(folder)
     if not folder.is_dir():
         raise ValueError(
             f"{folder}: no such folder of demos (make one with: python -m zipdpl collect "
             f"--out {folder})"
         )
-    files = sorted(folder.glob("*.npz"))
+    files, stale = demo_files(folder)
+    if stale:
+        names = ", ".join(p.name for p in stale[:3]) + (" ..." if len(stale) > 3 else "")
+        print(
+            f"{folder}: skipped {len(stale)} stale temporary file(s) of an interrupted write "
+            f"({names}); they are not demos and can be deleted",
+            file=sys.stderr,
+        )
     if not files:
         raise ValueError(
             f"{folder}: no demo files (*.npz) in this folder; record some with: python -m zipdpl "

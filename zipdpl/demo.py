@@ -28,14 +28,16 @@ from pathlib import Path
 
 import numpy as np
 
-import zipdpl
 from zipdpl.atomic import write_text
 from zipdpl.checkpoint import SHIPPED
+from zipdpl.checks import check_int
+from zipdpl.fastmode import fast_mode, say
 from zipdpl.sim.bag_states import BAG_STATES
 from zipdpl.sim.env import CONTROL_HZ
 from zipdpl.sim.rollout import run_episode
 
 OUTSIDE_EVERY = 5  # ticks between renders of the outside view (0.25 s)
+FAST_MAX_TICKS = 20  # trials cut here with --fast or ZIPDPL_FAST=1 (--max-ticks wins)
 TACTILE_MAX = 3.0  # N: the top of the tactile maps' colour scale
 OUTCOME_TEXT = {
     "opened": "opened",
@@ -175,13 +177,9 @@ def demo(
     env = UnzipEnv()
     recorder = None
     if html:
-        import contextlib
-        import io
-
         from zipdpl.sim.viewer import HtmlRecorder
 
-        with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints its server's address
-            recorder = HtmlRecorder(env, every=2)
+        recorder = HtmlRecorder(env, every=2)  # no server: the scene is kept here until saved
     summaries, expert, files = {}, {}, []
     try:
         for state in BAG_STATES:
@@ -217,12 +215,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default="out/demo", help="output folder")
     p.add_argument("--seed", type=int, default=1000, help="trial seed (each state)")
     p.add_argument("--fast", action="store_true", help="20-tick trials (also: ZIPDPL_FAST=1)")
+    p.add_argument(
+        "--max-ticks", type=int, default=None, help="cut the trials at this many ticks (wins)"
+    )
     p.add_argument("--no-html", action="store_true", help="skip the meshcat animation")
     p.add_argument("--warmup", type=int, default=None, help="ticks held still first (policy.py)")
     a = p.parse_args(argv)
-    max_ticks = 20 if a.fast else zipdpl.pick(None, 20)
+    max_ticks = a.max_ticks
+    if max_ticks is None and (a.fast or fast_mode()):
+        max_ticks = FAST_MAX_TICKS
+        if not a.fast:
+            say(f"trials cut at {max_ticks} ticks", "--max-ticks")
     t0 = time.time()
     try:
+        check_int("--max-ticks", max_ticks, 1, none=True, what="ticks")
         res = demo(
             a.checkpoint, a.out, a.seed, max_ticks, html=not a.no_html, warmup_ticks=a.warmup
         )

@@ -30,12 +30,14 @@ import numpy as np
 from tqdm import tqdm
 
 import zipdpl
-from zipdpl.atomic import atomic_path
+from zipdpl.atomic import atomic_path, check_writable
 from zipdpl.checks import check_int
+from zipdpl.fastmode import fast_mode, say
 from zipdpl.sim.bag_states import BAG_STATES
 from zipdpl.sim.rollout import OUTCOMES, outcome_counts
 
 DEFAULT_SEED = 1000  # demos are collected from seed 0 up; evaluation seeds start well above them
+FAST_TRIALS, FAST_MAX_TICKS = 2, 20  # the fast mode's (ZIPDPL_FAST=1) unless typed
 STAND_STILL = "stand-still"  # ``evaluate``'s checkpoint for the baseline that holds the arm still
 
 
@@ -107,6 +109,9 @@ def evaluate(
 
     check_int("trials", trials)
     check_int("workers", workers)
+    check_int("seed", seed, 0)
+    check_int("max_ticks", max_ticks, 1, none=True, what="ticks")
+    check_int("warmup_ticks", warmup_ticks, 0, what="ticks")
     states = list(states)
     for s in states:
         if s not in BAG_STATES:
@@ -317,9 +322,19 @@ def main(argv: list[str] | None = None) -> int:
         "--no-command-offset", action="store_true", help="send the raw predictions (policy.py)"
     )
     a = p.parse_args(argv)
-    trials = a.trials if a.trials is not None else zipdpl.pick(30, 2)
-    max_ticks = a.max_ticks if a.max_ticks is not None else zipdpl.pick(None, 20)
+    trials, max_ticks = a.trials, a.max_ticks
+    if fast_mode():  # a flag the user typed wins; what the fast mode shrank is said
+        if trials is None:
+            trials = FAST_TRIALS
+            say(f"{trials} trials per bag state", "--trials")
+        if max_ticks is None:
+            max_ticks = FAST_MAX_TICKS
+            say(f"trials cut at {max_ticks} ticks", "--max-ticks")
+    trials = 30 if trials is None else trials
     try:
+        for flag, path in (("--json", a.json), ("--csv", a.csv)):
+            if path is not None:  # before the trials, not after them
+                check_writable(flag, path)
         res = evaluate(
             STAND_STILL if a.stand_still else a.checkpoint,
             trials=trials,

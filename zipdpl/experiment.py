@@ -100,9 +100,11 @@ def default_demos(data=None) -> str:
     with one line saying so and how to collect the paper's 36."""
     if data is not None:
         return str(data)
-    if any(Path(COLLECTED_DEMOS).glob("*.npz")):
+    from zipdpl.data import demo_files
+
+    if demo_files(COLLECTED_DEMOS)[0]:
         return COLLECTED_DEMOS
-    n = len(list(SAMPLE_DEMOS.glob("*.npz")))
+    n = len(demo_files(SAMPLE_DEMOS)[0])
     print(
         f"experiment: no demos in {COLLECTED_DEMOS}/, so training on the {n} sample demos in "
         f"data/sample/demos (the paper's 36: python -m zipdpl collect --n 36 --out "

@@ -5,6 +5,10 @@ that picks its sizes with :func:`pick` takes the small value; a learner, who has
 gets the full sizes::
 
     epochs = pick(full=300, fast=3)
+
+A command never shrinks a value the user typed: a flag wins over the fast mode, and what the fast
+mode did shrink is said in one line (``say``), e.g. ``fast mode (ZIPDPL_FAST): 2 trials per bag
+state (--trials wins)``.
 """
 
 import os
@@ -20,3 +24,8 @@ def fast_mode() -> bool:
 def pick(full, fast):
     """Return ``fast`` in the fast mode (under test), ``full`` otherwise (a learner's run)."""
     return fast if fast_mode() else full
+
+
+def say(shrunk: str, flag: str) -> None:
+    """Print that the fast mode set ``shrunk`` ("2 epochs") and which ``flag`` would win over it."""
+    print(f"fast mode ({ENV_VAR}): {shrunk} ({flag} wins)", flush=True)

@@ -31,7 +31,10 @@ import numpy as np
 
 import zipdpl
 from zipdpl.atomic import write_text
+from zipdpl.checks import check_int
+from zipdpl.data import demo_files
 from zipdpl.experiment import PAPER_LOAD, PAPER_SUCCESS, SETTINGS, experiment
+from zipdpl.fastmode import say
 from zipdpl.sim.bag_states import BAG_STATES
 
 BEGIN = "<!-- reproduce: begin (written by python -m zipdpl reproduce; edits here are lost) -->"
@@ -89,10 +92,18 @@ def reproduce(
     from zipdpl.checkpoint import RUN_CHECKPOINT, release_checkpoint
     from zipdpl.model import get_variant
 
-    for m in models:
-        if m not in PAPER_SUCCESS:
-            raise ValueError(f"models: expected letters among {MODELS}, got {m!r}")
+    # every argument checked before the demos are collected and the first model is trained
+    if not models or any(m not in PAPER_SUCCESS for m in models):
+        raise ValueError(f"models: expected letters among {MODELS}, got {models!r}")
+    seeds = list(seeds)
+    if not seeds:
+        raise ValueError("seeds: expected at least one training seed")
+    for seed in seeds:
+        check_int("seeds", seed, 0, what="(training seeds)")
+    check_int("workers", workers)
     setting = setting or zipdpl.pick("paper", "fast")
+    if setting not in SETTINGS:
+        raise ValueError(f"setting: expected one of {sorted(SETTINGS)}, got {setting!r}")
     auto = destinations(setting, out)
     rows_dir, checkpoints_dir, doc, chart = (
         auto[k] if v == "auto" else v
@@ -104,7 +115,7 @@ def reproduce(
         )
     )
     t0 = time.time()
-    if not sorted(Path(data).glob("*.npz")):
+    if not demo_files(data)[0]:
         from zipdpl.sim.collect import collect
 
         print(f"no demos in {data}: collecting the paper's 36 (python -m zipdpl collect)")
@@ -347,6 +358,8 @@ def main(argv=None) -> int:
             print(tables_markdown(rows))
         else:
             setting = a.setting or zipdpl.pick("paper", "fast")
+            if a.setting is None and zipdpl.fast_mode():
+                say(f"the setting {setting!r}: {SETTINGS[setting]}", "--setting")
             rows = reproduce(a.models, a.seeds, setting, a.workers, a.data, a.out)
             where = destinations(setting, a.out)
             if where["doc"] is None:  # another setting: the tables here, the docs left alone

@@ -7,11 +7,15 @@ alpha raised per epoch by ``AlphaSchedule``).
 
     python -m zipdpl train --variant D --data data/demos --epochs 300 --seed 0 --out out/train/D
     python -m zipdpl train ... --resume              # continue an interrupted run exactly
+    python -m zipdpl train ... --overwrite           # replace the run in --out
     python -m zipdpl train ... --full                # the paper's 10,000 epochs (for a GPU)
     python -m zipdpl train ... --set num_points=8    # any ModelConfig field
 
-The run folder holds ``checkpoint.pt`` (the latest; what ``--resume`` and the policy load),
-``log.jsonl`` (one line per epoch: every loss term, alpha, the validation terms) and ``loss.png``.
+The run folder holds ``checkpoint.pt`` (the latest, every ``--checkpoint-every`` epochs; what
+``--resume`` and the policy load), ``log.jsonl`` (one line per epoch: every loss term, alpha, the
+validation terms) and ``loss.png``. The command refuses to start a fresh run in a folder that
+holds a checkpoint or a log: ``--resume`` continues it, ``--overwrite`` replaces it. A run
+resumed before its first checkpoint starts from epoch 0, and says so.
 
 From Python: ``train(TrainConfig(variant="D", data="data/demos", epochs=300, out="out/train/D"))``.
 The default of 300 epochs is what this project's 2-core CPU does in well under an hour (25-36
@@ -50,7 +54,7 @@ from zipdpl.checkpoint import (
 )
 from zipdpl.checks import check_int, check_number
 from zipdpl.data import DemoDataset, add_noise, find_demos, split_demos
-from zipdpl.fastmode import ENV_VAR
+from zipdpl.fastmode import say
 from zipdpl.losses import AlphaSchedule, combined_loss
 from zipdpl.model import DeepPredictiveModel, ModelConfig, get_variant
 from zipdpl.perf import flush_denormals, keep_freed_memory
@@ -278,6 +282,13 @@ def train(tc: TrainConfig, resume: bool = False, progress_bar: bool = True, on_e
         start = ckpt["epoch"]
         _truncate_log(log_path, start)
     else:  # a fresh run: no rows of an earlier one (e.g. killed before its first checkpoint)
+        if resume:
+            killed = " (a run killed before it wrote one: its log is dropped)"
+            print(
+                f"resume: no checkpoint {ckpt_path}, so training starts from epoch 0"
+                + (killed if log_path.exists() else ""),
+                flush=True,
+            )
         log_path.unlink(missing_ok=True)
     done = read_log(log_path) if start else []
     elapsed = done[-1]["time"] if done else 0.0  # the log's time counts every part of a run
@@ -537,7 +548,14 @@ def parser() -> argparse.ArgumentParser:
         metavar="FIELD=VALUE",
         help="override a ModelConfig field, e.g. --set num_points=8 (repeatable)",
     )
-    p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    run = p.add_mutually_exclusive_group()
+    run.add_argument("--resume", action="store_true", help="continue the run in --out")
+    run.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="delete the run in --out (checkpoint, log, plot) and start afresh; without it, a "
+        "fresh run into a folder that holds one is refused",
+    )
     p.add_argument(
         "--release",
         default=None,
@@ -557,7 +575,7 @@ def config_from_args(argv) -> tuple[TrainConfig, argparse.Namespace]:
     fields = {**(FULL if a.full else {}), **given}
     if "epochs" not in given and zipdpl.fast_mode():
         fields["epochs"] = min(fields.get("epochs", DEFAULT_EPOCHS), FAST_EPOCHS)
-        print(f"fast mode ({ENV_VAR}): {fields['epochs']} epochs (--epochs wins)")
+        say(f"{fields['epochs']} epochs", "--epochs")
     overrides = {}
     for item in a.set:
         if "=" not in item:
@@ -574,10 +592,40 @@ def config_from_args(argv) -> tuple[TrainConfig, argparse.Namespace]:
     return tc, a
 
 
+RUN_FILES = (RUN_CHECKPOINT, LOG, "loss.png")  # what a run leaves in its folder
+
+
+def check_fresh_run(out, overwrite: bool = False):
+    """Refuse a fresh run into ``out`` where a run has left its checkpoint or log, unless
+    ``overwrite``: then delete that run's files. (``python -m zipdpl train`` without --resume.)"""
+    out = Path(out)
+    found = [out / name for name in (RUN_CHECKPOINT, LOG) if (out / name).exists()]
+    if not found:
+        return
+    if overwrite:
+        for name in RUN_FILES:
+            (out / name).unlink(missing_ok=True)
+        print(f"--overwrite: deleted the run in {out}")
+        return
+    names = [f.name for f in found]
+    if names[0] == RUN_CHECKPOINT:
+        try:
+            names[0] += f" of epoch {load_checkpoint(out / RUN_CHECKPOINT)['epoch']}"
+        except ValueError:  # unreadable: named without its epoch
+            pass
+    what = ", ".join(names)
+    raise ValueError(
+        f"--out {out} holds a run ({what}): continue it with --resume, replace it with "
+        "--overwrite, or choose another --out"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     tc, a = config_from_args(argv)
     t = time.time()
     try:
+        if not a.resume:
+            check_fresh_run(tc.out, a.overwrite)
         _, path = train(tc, resume=a.resume)
     except TrainingDiverged as e:
         print(f"training stopped: {e}", file=sys.stderr)

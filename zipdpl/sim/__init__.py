@@ -9,7 +9,8 @@ cloth bag; the policy outputs 8 joint targets at 20 Hz for 10 s. See docs/simula
 
 Modules: ``env`` (UnzipEnv), ``zipper`` (teeth path and resistance law), ``tactile`` (pad readout),
 ``bag_states`` (the three initial bag states, randomised per seed), ``ik``, ``expert``
-(ScriptedExpert), ``collect`` (demonstrations), ``viewer`` (meshcat), ``bench``, ``report``.
+(ScriptedExpert), ``collect`` (demonstrations), ``viewer`` (meshcat; its servers in
+``meshcat_server``), ``bench``, ``report``.
 """
 
 import os

@@ -16,6 +16,7 @@ import time
 import mujoco
 import numpy as np
 
+from zipdpl.checks import check_int
 from zipdpl.sim.env import CONTROL_HZ, EPISODE_TICKS, UnzipEnv
 
 
@@ -37,6 +38,8 @@ def _episodes(env, episodes, bag_state):
 def bench(episodes: int = 3, bag_state: str = "i", frames: int = 200) -> dict:
     """Episode time with the 64x64 wrist render and without it (the render replaced by a fixed
     image, so physics, tactility and the zipper are left), and the render alone per frame."""
+    check_int("episodes", episodes)
+    check_int("frames", frames)
     env = UnzipEnv()
     ep = _episodes(env, episodes, bag_state)
     env.render_view("wrist", env.image_size)  # warm-up
@@ -93,6 +96,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("what", nargs="?", default="sim", choices=["sim"], help="what to benchmark")
     p.add_argument("--episodes", type=int, default=3, help="episodes to time (median reported)")
     a = p.parse_args(argv)
+    try:
+        check_int("--episodes", a.episodes)
+    except ValueError as e:
+        p.error(str(e))
     r = bench(a.episodes)
     print_report(r, a.episodes)
     return 0

@@ -106,6 +106,11 @@ class UnzipEnv(gym.Env):
     # ---- reset -----------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """New trial; ``options={"bag_state": "i" | "ii" | "iii"}`` (default: drawn at random)."""
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(
+                f"options: expected a dict such as {{'bag_state': 'ii'}} or None, got "
+                f"{type(options).__name__} {options!r}"
+            )
         super().reset(seed=seed)
         options = dict(options or {})
         unknown = set(options) - {"bag_state"}
@@ -163,7 +168,12 @@ class UnzipEnv(gym.Env):
             raise ValueError(
                 "step() called after the episode ended (or before reset()): call reset()"
             )
-        a = np.asarray(action, dtype=np.float64)
+        a = np.asarray(action)
+        if a.dtype.kind not in "iuf":  # not complex (its imaginary part), bool or text
+            raise ValueError(
+                f"action: expected real numbers (8 joint targets in rad, m), got dtype {a.dtype}"
+            )
+        a = a.astype(np.float64)
         if a.shape != (8,):
             raise ValueError(
                 f"action must have shape (8,) (7 arm targets + gripper), got {a.shape}"

@@ -3,8 +3,9 @@
     from zipdpl.sim import UnzipEnv
     from zipdpl.sim.viewer import MeshcatViewer, record_html
     env = UnzipEnv(); env.reset(seed=0, options={"bag_state": "iii"})
-    viewer = MeshcatViewer(env)  # starts meshcat's server; viewer.vis.jupyter_cell() in a notebook
+    viewer = MeshcatViewer(env)  # a server on 127.0.0.1; viewer.vis.jupyter_cell() in a notebook
     viewer.update()              # call after every env.step for a live view
+    viewer.close()               # stops the server
 
     # a self-contained HTML file that plays offline:
     record_html(env, policy, "out/episode.html", seed=0, bag_state="iii")
@@ -20,6 +21,10 @@ animations move transforms and properties, not vertices, so the recorded animati
 mesh per frame and toggles its ``visible`` property. Static HTML: meshcat's
 ``static_html()``, the viewer bundled in; a page test must seek the animation itself
 (``viewer.animator.seek(t)``) because it does not advance under headless virtual time.
+
+Servers: the live view's meshcat server listens on 127.0.0.1 only (meshcat's own would listen on
+every interface); a recording (``HtmlRecorder``, ``record_html``) starts no server at all, its
+scene kept in this process until it is written (zipdpl/sim/meshcat_server.py).
 """
 
 from pathlib import Path
@@ -33,6 +38,7 @@ import numpy as np
 from zipdpl.atomic import write_text
 from zipdpl.checks import check_int
 from zipdpl.sim.env import CONTROL_HZ
+from zipdpl.sim.meshcat_server import start_visualizer, static_visualizer, stop_server
 from zipdpl.sim.rollout import run_episode
 
 _ROT_Y_TO_Z = tf.rotation_matrix(np.pi / 2, [1, 0, 0])  # meshcat cylinders run along +y
@@ -52,11 +58,12 @@ def _pose(pos, mat) -> np.ndarray:
 
 
 class MeshcatViewer:
-    """Mirrors ``env``'s MuJoCo scene into a meshcat ``Visualizer`` (new unless ``vis`` given)."""
+    """Mirrors ``env``'s MuJoCo scene into a meshcat ``Visualizer``: ``vis``, or a new one whose
+    server listens on 127.0.0.1 only (``start_visualizer``)."""
 
     def __init__(self, env, vis: "meshcat.Visualizer | None" = None):
         self.env = env
-        self.vis = vis if vis is not None else meshcat.Visualizer()
+        self.vis = vis if vis is not None else start_visualizer()
         self.vis["/Axes"].set_property("visible", False)
         self.vis["/Grid"].set_property("visible", False)
         # Start the view on the task: orbit about the zipper (x 0.55 m, z 0.25 m), from the front
@@ -123,11 +130,11 @@ class MeshcatViewer:
         root["cloth"].set_object(self._cloth(), self.cloth_material)
 
     def close(self):
-        """Stop meshcat's server subprocess (meshcat 0.3.2's ``vis.close()`` is broken)."""
+        """Stop meshcat's server subprocess, if it has one (meshcat 0.3.2's ``vis.close()`` is
+        broken)."""
         proc = getattr(self.vis.window, "server_proc", None)
         if proc is not None:
-            proc.kill()
-            proc.wait()
+            stop_server(proc)
 
 
 class HtmlRecorder:
@@ -138,14 +145,15 @@ class HtmlRecorder:
         run_episode(env, policy, 0, "i", on_tick=rec.on_tick)
         rec.save("out/episode.html")
 
-    ``snapshot()`` records a frame by hand.
+    ``snapshot()`` records a frame by hand. Without a ``viewer`` it starts no server: the scene
+    is kept in this process until ``save`` writes it.
     """
 
     def __init__(self, env, every: int = 2, viewer: MeshcatViewer | None = None):
         check_int("every", every, 1, what="(ticks per frame)")
         self.env = env
         self.own = viewer is None
-        self.viewer = viewer or MeshcatViewer(env)
+        self.viewer = viewer or MeshcatViewer(env, vis=static_visualizer())
         self.root = self.viewer.vis["zipdpl"]
         self.root["cloth"].delete()
         self.every = every
