@@ -140,19 +140,21 @@ def bench_policy(checkpoint=None, ticks: int = 200) -> dict:
     from zipdpl.policy import Policy
     from zipdpl.sim import UnzipEnv
     from zipdpl.sim.expert import ScriptedExpert
+    from zipdpl.sim.rollout import run_episode
 
     checkpoint = checkpoint or SHIPPED
     check_int("ticks", ticks, 10)
     policy = Policy.from_checkpoint(checkpoint, keep_history=False)  # refused before any work
     env = UnzipEnv()
-    obs, _ = env.reset(seed=1000, options={"bag_state": "i"})
-    frames = [obs]
-    expert = ScriptedExpert(env)
-    for _ in range(ticks - 1):  # observations of a real trial (the expert's, so that it moves)
-        obs, _, term, trunc, _ = env.step(expert.act())
-        frames.append(obs)
-        if term or trunc:
-            break
+    frames = []  # observations of a real trial (the expert's, so that the arm moves)
+    run_episode(
+        env,
+        ScriptedExpert(env),
+        1000,
+        "i",
+        max_ticks=ticks - 1,
+        on_tick=lambda tick, obs, info, action: frames.append(obs),
+    )
     env.close()
     out = {"checkpoint": str(checkpoint), "ticks": len(frames)}
     threads = torch.get_num_threads()
