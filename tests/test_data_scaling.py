@@ -128,13 +128,20 @@ def test_mismatched_demos_are_refused(tmp_path, demos):
 
 
 def test_command_offset_is_the_gripper_squeeze(demos):
-    ds = DemoDataset(find_demos(demos))
+    files = find_demos(demos)
+    ds = DemoDataset(files)
     off = ds.command_offset.numpy()
-    # by hand: the demos command the gripper shut (0) while it measures ~3 mm on the puller
-    d = load_demo(find_demos(demos)[0])
+    # by hand with numpy: the mean over every demo's ticks of what was commanded at t beyond what
+    # the joints reached at t + 1, action_t - joints_{t+1}
+    gaps = []
+    for f in files:
+        d = load_demo(f)
+        gaps.append(d["action"][:-1].astype(np.float64) - d["joints"][1:].astype(np.float64))
+    np.testing.assert_allclose(off, np.concatenate(gaps).mean(axis=0), rtol=1e-5, atol=1e-8)
+    # what it is: the demos command the gripper shut (0) while it measures ~3 mm on the puller
+    d = load_demo(files[0])
     assert np.all(d["action"][:, 7] == 0) and np.all(np.abs(d["joints"][:, 7] - 0.003) < 2e-4)
     assert -0.0032 < off[7] < -0.0028
-    assert np.all(np.abs(off[:7]) < 5e-3)
 
 
 def test_windows_are_the_demo_ticks_they_name(demos):

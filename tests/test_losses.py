@@ -28,12 +28,25 @@ def test_smt_joint_loss_is_the_papers_cross_entropy():
     assert smt_joint_loss(logits, target).item() == pytest.approx(per_sample.mean(), rel=1e-12)
 
 
-def test_smt_joint_loss_is_finite_for_extreme_logits():
-    logits = torch.zeros(1, 2, 1000)
-    logits[..., 0] = 1e4  # log(softmax) would give -inf for the other bins
-    target = SoftmaxTransform(1000, 0.1).encode(torch.tensor([[0.5, 0.9]]))
-    v = smt_joint_loss(logits, target)
-    assert torch.isfinite(v) and v > 0
+@pytest.mark.parametrize("extreme, a", [(1e4, [0.5, 0.9]), (-1e4, [0.0, 0.1])])
+def test_smt_joint_loss_for_extreme_logits_is_its_closed_form(extreme, a):
+    """Logits 0 but bin 0's, at +-1e4 (log(softmax) would give -inf): the loss in closed form."""
+    m, j = 2, 1000
+    logits = torch.zeros(1, m, j)
+    logits[..., 0] = extreme
+    a = np.array(a)
+    target = SoftmaxTransform(j, 0.1).encode(torch.tensor(a[None], dtype=torch.float32))
+    # S(a)'s weight on bin 0, by hand in float64: exp(-(c_j - a)^2 / sigma) normalised over
+    # c_j = j / (J - 1)
+    c = np.linspace(0, 1, j)
+    w = np.exp(-((c[None] - a[:, None]) ** 2) / 0.1)
+    s0 = w[:, 0] / w.sum(1)  # (M,)
+    if extreme > 0:  # log S^ = 0 on bin 0, -1e4 on the others (to e^-1e4)
+        per_joint = 1e4 * (1 - s0)
+    else:  # log S^ = -1e4 - log(J - 1) on bin 0, -log(J - 1) on the others
+        per_joint = np.log(j - 1) + 1e4 * s0
+    want = per_joint.sum() / (m * j)  # -1/(M J) sum_m sum_j S log S^
+    assert smt_joint_loss(logits, target).item() == pytest.approx(want, rel=1e-5)
 
 
 def test_point_loss_is_mean_over_coordinates():

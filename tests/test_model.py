@@ -1,6 +1,8 @@
 """The model: shapes per variant, forward vs step, inputs used or ignored, gradients, configs."""
 
 import dataclasses
+import re
+from pathlib import Path
 
 import pytest
 import torch
@@ -162,11 +164,17 @@ def test_heatmap_weighting_switch():
 
 
 def test_paper_sizes_and_parameter_counts():
+    """Each variant at the paper's sizes has exactly the trainable parameters docs/model.md
+    gives (its line "Parameters (trainable): A 54,243; B ...")."""
     counts = {v: count_parameters(DeepPredictiveModel(c)) for v, c in VARIANTS.items()}
-    # SMT's head (hidden -> 8 x 1000 logits) dominates the SMT variants.
+    docs = (Path(__file__).resolve().parents[1] / "docs" / "model.md").read_text()
+    line = re.search(r"Parameters \(trainable\): (.*?)\.", docs).group(1)
+    quoted = {v: int(n.replace(",", "")) for v, n in re.findall(r"([A-E]) ([\d,]+)", line)}
+    assert sorted(quoted) == list("ABCDE") and counts == quoted
+    # SMT's head (hidden -> 8 x 1000 logits) dominates the SMT variants: B is A with the head
+    # in place of A's (hidden -> 8) one
     smt_head = 100 * 8000 + 8000
     assert counts["B"] - counts["A"] == smt_head - (100 * 8 + 8)
-    assert counts["D"] > counts["B"] and counts["C"] > counts["A"]
 
 
 def test_get_variant_overrides():

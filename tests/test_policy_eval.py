@@ -1,13 +1,20 @@
 """The closed loop: the policy's path from observation to joint targets (checked against the model
 by hand), every variant, the evaluation at tiny size, and the demo command's files."""
 
+import csv
 import json
 import re
 
 import numpy as np
 import pytest
 import torch
-from meshcat_html import animation_tracks, commands, is_rotation, static_transforms
+from meshcat_html import (
+    animation_tracks,
+    assert_frames_show,
+    commands,
+    geom_poses,
+    static_transforms,
+)
 from tiny import make_tiny_demos, tiny_checkpoint
 
 from zipdpl import demo as demo_mod
@@ -15,8 +22,9 @@ from zipdpl.checkpoint import load_checkpoint, model_from_checkpoint
 from zipdpl.demo import OUTCOME_TEXT
 from zipdpl.evaluate import evaluate, format_table, summarise
 from zipdpl.evaluate import main as evaluate_main
-from zipdpl.policy import Policy
-from zipdpl.sim.rollout import OUTCOMES
+from zipdpl.policy import WARMUP_TICKS, Policy
+from zipdpl.sim.expert import ScriptedExpert
+from zipdpl.sim.rollout import OUTCOMES, run_episode
 
 
 @pytest.fixture(scope="module")
@@ -26,48 +34,50 @@ def ckpts(tmp_path_factory):
     return {v: tiny_checkpoint(demos, root / v, variant=v, epochs=1) for v in "ABCDE"}
 
 
-def test_act_is_the_models_step_scaled_back(ckpts, env):
-    path = ckpts["D"]
-    policy = Policy.from_checkpoint(path, warmup_ticks=0)  # every prediction sent from tick 0
-    model, bounds = model_from_checkpoint(load_checkpoint(path))
-    off = load_checkpoint(path)["command_offset"].numpy()
-    obs, _ = env.reset(seed=1000, options={"bag_state": "i"})
-    policy.reset()
-    state = None
-    for _ in range(3):
-        a = policy.act(obs)
-        # by hand: scale with the stored bounds, step, unscale, add the offset
-        img = torch.from_numpy(obs["image"]).permute(2, 0, 1)[None].float() / 255
-        lo, hi = bounds.joints_lo.numpy(), bounds.joints_hi.numpy()
-        j = torch.from_numpy(np.clip((obs["joints"] - lo) / (hi - lo), 0, 1))[None].float()
+def step_by_hand(model, bounds, offset, obs, state):
+    """One tick of ``Policy.act`` written out: scale with the stored bounds, step, unscale, add
+    the offset. Returns the (8,) targets and the model's new state."""
+    img = torch.from_numpy(obs["image"]).permute(2, 0, 1)[None].float() / 255
+    lo, hi = bounds.joints_lo.numpy(), bounds.joints_hi.numpy()
+    j = torch.from_numpy(np.clip((obs["joints"] - lo) / (hi - lo), 0, 1))[None].float()
+    tac = None
+    if model.cfg.use_tactile:
         tac = torch.from_numpy(obs["tactile"]).permute(0, 3, 1, 2).reshape(6, 4, 4)
         tlo, thi = bounds.tactile_lo[:, None, None], bounds.tactile_hi[:, None, None]
         tac = ((tac - tlo) / (thi - tlo)).clamp(0, 1)[None]
-        with torch.no_grad():
-            out = model.step(img, tac, j, state)
-        state = out.state
-        want = out.joints[0].numpy() * (hi - lo) + lo + off
-        np.testing.assert_allclose(a, want, atol=1e-6)
-        assert a.shape == (8,) and a.dtype == np.float32
-        obs = env.step(a)[0]
-    h = policy.history
-    assert len(h) == 3 and h[0]["points"].shape == (4, 2)
-    assert (
-        h[0]["predicted_image"].shape == (64, 64, 3) and h[0]["predicted_image"].dtype == np.uint8
-    )
-    assert h[0]["predicted_tactile"].shape == (2, 4, 4, 3)
-    policy.reset()
-    assert policy.history == [] and policy.state is None
+    with torch.no_grad():
+        out = model.step(img, tac, j, state)
+    return out.joints[0].numpy() * (hi - lo) + lo + offset, out.state
 
 
 @pytest.mark.parametrize("variant", list("ABCDE"))
-def test_every_variant_runs_closed_loop(ckpts, env, variant):
-    policy = Policy.from_checkpoint(ckpts[variant], variant=variant)
-    obs, _ = env.reset(seed=1001, options={"bag_state": "ii"})
+def test_act_is_the_models_step_scaled_back(ckpts, env, variant):
+    ckpt = load_checkpoint(ckpts[variant])
+    policy = Policy.from_checkpoint(ckpt, variant=variant, warmup_ticks=0)  # sent from tick 0
+    model, bounds = model_from_checkpoint(ckpt)
+    off = ckpt["command_offset"].numpy()
+    obs, _ = env.reset(seed=1000, options={"bag_state": "i"})
     policy.reset()
-    for _ in range(2):
-        obs, *_ = env.step(policy.act(obs))
-    assert (policy.history[0]["predicted_tactile"] is None) == (variant in "AB")
+    state = None
+    for _ in range(3):  # (or until the untrained model drops the puller)
+        a = policy.act(obs)
+        want, state = step_by_hand(model, bounds, off, obs, state)
+        np.testing.assert_allclose(a, want, atol=1e-6)
+        assert a.shape == (8,) and a.dtype == np.float32
+        obs, _, terminated, *_ = env.step(a)
+        if terminated:
+            break
+    h = policy.history
+    assert len(h) >= 2 and h[0]["points"].shape == (4, 2)
+    assert (
+        h[0]["predicted_image"].shape == (64, 64, 3) and h[0]["predicted_image"].dtype == np.uint8
+    )
+    if variant in "AB":  # no tactility: none predicted
+        assert h[0]["predicted_tactile"] is None
+    else:
+        assert h[0]["predicted_tactile"].shape == (2, 4, 4, 3)
+    policy.reset()
+    assert policy.history == [] and policy.state is None
 
 
 def test_bad_observation(ckpts):
@@ -78,11 +88,23 @@ def test_bad_observation(ckpts):
         policy.act({"image": np.zeros((64, 64, 3)), "joints": np.zeros(8), "tactile": 0})
 
 
-def test_evaluation_tiny(ckpts, tmp_path):
+def test_evaluation_tiny(ckpts, env):
     res = evaluate(ckpts["D"], trials=2, seed=1000, max_ticks=4, progress_bar=False)
     assert res["seeds"] == [1000, 1001] and len(res["rows"]) == 6
-    assert [r["bag_state"] for r in res["rows"]] == ["i", "i", "ii", "ii", "iii", "iii"]
-    assert all(r["ticks"] <= 4 for r in res["rows"])
+    # each row is the trial run_episode gives with the same policy (the default warm-up, the
+    # checkpoint's offset), seed and bag state, on one torch thread as evaluate's workers run
+    policy = Policy.from_checkpoint(ckpts["D"], keep_history=False)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        want = [
+            run_episode(env, policy, seed, state, max_ticks=4)
+            for state in ("i", "ii", "iii")
+            for seed in (1000, 1001)
+        ]
+    finally:
+        torch.set_num_threads(threads)
+    assert res["rows"] == want
     assert res["states"]["ii"]["trials"] == 2
     table = format_table(res)
     assert "Table I" in table and "seeds 1000-1001" in table
@@ -136,48 +158,68 @@ def test_evaluate_command_writes_json_and_csv(ckpts, tmp_path, capsys):
             "--checkpoint",
             str(ckpts["C"]),
             "--trials",
-            "1",
+            "2",
             "--max-ticks",
             "2",
             "--states",
-            "iii",
+            "ii,iii",
             "--json",
             str(j),
             "--csv",
             str(c),
         ]
     )
-    assert rc == 0 and json.loads(j.read_text())["states"]["iii"]["trials"] == 1
-    assert c.read_text().startswith("seed,")
+    res = json.loads(j.read_text())
+    assert rc == 0 and res["states"]["iii"]["trials"] == 2 and len(res["rows"]) == 4
+    # the CSV holds the JSON's rows, one per trial, every field with its value
+    with open(c, newline="") as f:
+        csv_rows = list(csv.DictReader(f))
+    assert csv_rows == [{k: str(v) for k, v in r.items()} for r in res["rows"]]
+    assert [float(r["load_max"]) for r in csv_rows] == [r["load_max"] for r in res["rows"]]
     assert evaluate_main(["--checkpoint", str(tmp_path / "none.pt")]) == 2
     assert "no such checkpoint" in capsys.readouterr().err
 
 
-def test_demo_fast_writes_its_files(ckpts, tmp_path, capsys):
+def test_demo_fast_writes_its_files(ckpts, env, tmp_path, capsys):
     rc = demo_mod.main(["--fast", "--checkpoint", str(ckpts["D"]), "--out", str(tmp_path)])
     assert rc == 0
     for name in ("unzip.html", "snapshots_i.png", "snapshots_ii.png", "snapshots_iii.png"):
         assert (tmp_path / name).stat().st_size > 10_000, name
-    trials = json.loads((tmp_path / "demo.json").read_text())["trials"]
-    assert sorted(trials) == ["i", "ii", "iii"] and all(t["ticks"] <= 20 for t in trials.values())
+    written = json.loads((tmp_path / "demo.json").read_text())
+    trials, expert = written["trials"], written["expert"]
     out = capsys.readouterr().out
     assert "state (ii)" in out and str(tmp_path / "unzip.html") in out
     # each trial says how it ended, and the expert's trial on the same bag is there beside it
-    expert = json.loads((tmp_path / "demo.json").read_text())["expert"]
     for state in ("i", "ii", "iii"):
         for who, t in (("model D", trials[state]), ("expert", expert[state])):
             assert t["outcome"] in OUTCOMES
             assert f"{who}:" in out and OUTCOME_TEXT[t["outcome"]] in out
-    # the animation shows the robot: every drawn node is a rotation of scale 1 before it plays,
-    # and every keyframe's quaternion is a unit one
+    # the same trials run here: seed 1000, every state, cut at 20 ticks, the model with the
+    # default warm-up, the expert on the same bag; and MuJoCo's pose of every drawn geom at each
+    # frame the animation records (the reset, every 2nd tick, the last tick)
     cmds = commands(tmp_path / "unzip.html")
-    static = static_transforms(cmds)
-    tracks = animation_tracks(cmds)
-    geoms = [p for p in static if re.fullmatch(r"/meshcat/zipdpl/geom\d+", p)]
-    assert len(geoms) > 20
-    for p in geoms:
-        assert is_rotation(static[p][:3, :3]), p
-        assert np.allclose(np.linalg.norm(tracks[p][".quaternion"], axis=1), 1.0), p
+    geoms = [
+        (int(m.group(1)), f"geom{m.group(1)}")
+        for p in static_transforms(cmds)
+        if (m := re.fullmatch(r"/meshcat/zipdpl/geom(\d+)", p))
+    ]
+    arm = [i for i, _ in geoms if env.model.body(env.model.geom_bodyid[i]).name.startswith("link")]
+    assert len(geoms) > 20 and len(arm) >= 7  # the robot is drawn
+    policy = Policy.from_checkpoint(ckpts["D"], warmup_ticks=WARMUP_TICKS)
+    frames = []
+
+    def keep_frame(tick, obs, info, action):
+        if tick % 2 == 0 or info["done"]:
+            frames.append(geom_poses(env, geoms))
+
+    want, want_expert = {}, {}
+    for state in ("i", "ii", "iii"):
+        want[state] = run_episode(env, policy, 1000, state, max_ticks=20, on_tick=keep_frame)
+        want_expert[state] = run_episode(env, ScriptedExpert(env), 1000, state, max_ticks=20)
+    assert trials == want and expert == want_expert
+    # the animation shows the robot: every geom, at every frame of the three trials and before
+    # the animation plays, where MuJoCo had it, a rotation of scale 1
+    assert_frames_show(animation_tracks(cmds), static_transforms(cmds), frames)
 
 
 def test_warmup_holds_the_pose_then_sends_predictions(ckpts, env):
@@ -217,7 +259,7 @@ def test_stand_still_baseline_is_the_held_arm_through_the_same_protocol(env, tmp
     assert rc == 0 and "the arm held still" in capsys.readouterr().out
 
 
-def test_command_offset_is_the_checkpoints_offset_or_none(ckpts):
+def test_command_offset_is_the_checkpoints_offset_or_none(ckpts, env):
     ckpt = load_checkpoint(ckpts["D"])
     with_offset = Policy.from_checkpoint(ckpt)
     assert torch.equal(with_offset.command_offset, ckpt["command_offset"].float())
@@ -229,3 +271,26 @@ def test_command_offset_is_the_checkpoints_offset_or_none(ckpts):
         Policy(model, bounds, command_offset=False)
     with pytest.raises(ValueError, match="expected 8 finite values"):
         Policy(model, bounds, command_offset=np.zeros(7))
+    # on the same observations the two send targets that differ by the offset, tick by tick
+    plain = Policy.from_checkpoint(ckpt, use_command_offset=False, warmup_ticks=0)
+    shifted = Policy.from_checkpoint(ckpt, warmup_ticks=0)
+    obs, _ = env.reset(seed=1000, options={"bag_state": "i"})
+    for _ in range(3):  # (or until the untrained model drops the puller)
+        a, b = plain.act(obs), shifted.act(obs)
+        np.testing.assert_allclose(b - a, ckpt["command_offset"].numpy(), atol=1e-6)
+        obs, _, terminated, *_ = env.step(b)
+        if terminated:
+            break
+    # and a trial without it runs, and goes elsewhere
+    with_off, without = (
+        run_episode(
+            env,
+            Policy.from_checkpoint(ckpt, use_command_offset=u, warmup_ticks=0),
+            1000,
+            "i",
+            record=True,
+            max_ticks=5,
+        )["frames"]
+        for u in (True, False)
+    )
+    assert not np.array_equal(with_off["joints"], without["joints"])

@@ -1,14 +1,17 @@
-"""The shipped checkpoint and its evaluation: they load safely and agree with what docs/results.md
-reports (the table is checked against the trial rows, recomputed here)."""
+"""The shipped checkpoint and its evaluation: it loads safely, was trained on today's scene, reruns
+two of its committed trials to the same ends and loads, and its tables agree with the trial rows
+(counted here) and with what docs/results.md reports."""
 
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from zipdpl.checkpoint import load_checkpoint
-from zipdpl.evaluate import summarise
 from zipdpl.policy import Policy
+from zipdpl.sim.env import SCENE_VERSION
+from zipdpl.sim.rollout import OUTCOMES, run_episode
 
 CK = Path(__file__).resolve().parents[1] / "data" / "sample" / "checkpoints"
 
@@ -17,8 +20,79 @@ def test_shipped_checkpoint_loads_as_model_d():
     ck = load_checkpoint(CK / "D.pt")
     assert ck["variant"] == "D" and ck["epoch"] == 300 and "optimizer" not in ck
     assert len(ck["train_files"]) == 36 and sorted(ck["demo_seeds"]) == list(range(36))
+    # trained on demos of the scene the simulator builds today
+    assert ck["scene_version"] == SCENE_VERSION
     policy = Policy.from_checkpoint(CK / "D.pt", variant="D")
     assert policy.command_offset[7] == pytest.approx(-0.003, abs=2e-4)
+
+
+def committed_trials():
+    """Two committed trials of the shipped D's evaluation: the one that dropped the puller
+    soonest and the opened one that took fewest ticks (both short: ~5 s together)."""
+    rows = json.loads((CK / "D.eval.json").read_text())["rows"]
+    dropped = min((r for r in rows if r["outcome"] == "dropped"), key=lambda r: r["ticks"])
+    opened = min((r for r in rows if r["outcome"] == "opened"), key=lambda r: r["ticks"])
+    return [dropped, opened]
+
+
+@pytest.mark.parametrize("row", committed_trials(), ids=lambda r: r["outcome"])
+def test_shipped_model_reruns_its_committed_trials(env, row):
+    """The model itself, not its metadata: two of D.eval.json's trials rerun here end as
+    committed, and their Table II loads and jammed ticks are the per-tick values' max, mean and
+    count. The evaluation ran one torch thread per worker; so does this rerun."""
+    import torch
+
+    res = json.loads((CK / "D.eval.json").read_text())
+    policy = Policy.from_checkpoint(
+        CK / "D.pt",
+        use_command_offset=res["command_offset"],
+        keep_history=False,
+        warmup_ticks=res["warmup_ticks"],
+    )
+    jammed = []  # info["jammed"] after each tick
+
+    def keep_jammed(tick, obs, info, action):
+        if tick > 0:
+            jammed.append(info["jammed"])
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        got = run_episode(
+            env,
+            policy,
+            row["seed"],
+            row["bag_state"],
+            record=True,
+            max_ticks=res["max_ticks"],
+            on_tick=keep_jammed,
+        )
+    finally:
+        torch.set_num_threads(threads)
+    for k in ("seed", "bag_state", "success", "dropped", "outcome", "ticks", "jammed_ticks"):
+        assert got[k] == row[k], k
+    for k in ("progress", "load_max", "load_mean"):
+        assert got[k] == pytest.approx(row[k], rel=1e-6), k
+    loads = got["frames"]["load"][1:]  # after each tick (the first is the reset's)
+    assert len(loads) == len(jammed) == row["ticks"]
+    assert row["load_max"] == pytest.approx(max(loads), rel=1e-6)
+    assert row["load_mean"] == pytest.approx(np.mean(loads), rel=1e-6)
+    assert row["jammed_ticks"] == sum(jammed)
+
+
+def by_hand(rows) -> dict:
+    """Table I and II's figures of ``rows``, counted here: trials, successes, drops, outcomes,
+    and the loads' means over the successful trials."""
+    ok = [r for r in rows if r["success"]]
+    return {
+        "trials": len(rows),
+        "successes": len(ok),
+        "success_rate": len(ok) / len(rows),
+        "dropped": sum(1 for r in rows if r["dropped"]),
+        "outcomes": {o: sum(1 for r in rows if r["outcome"] == o) for o in OUTCOMES},
+        "load_max": sum(r["load_max"] for r in ok) / len(ok) if ok else None,
+        "load_mean": sum(r["load_mean"] for r in ok) / len(ok) if ok else None,
+    }
 
 
 @pytest.mark.parametrize("name", ["D.eval.json", "D.eval_warmup0.json"])
@@ -27,16 +101,24 @@ def test_shipped_evaluation_is_consistent(name):
     assert res["trials_per_state"] == 30 and res["seeds"] == [1000, 1029]
     assert res["epoch"] == load_checkpoint(CK / "D.pt")["epoch"]  # made from this checkpoint
     assert not set(range(1000, 1030)) & set(load_checkpoint(CK / "D.pt")["demo_seeds"])
-    again = summarise(res["rows"])
-    for state, block in again["states"].items():
-        assert block == res["states"][state]
-    assert len(res["rows"]) == 90
+    rows = res["rows"]
+    assert len(rows) == 90
+    for state in ("i", "ii", "iii"):  # seeds 1000-1029 once each in every state
+        assert sorted(r["seed"] for r in rows if r["bag_state"] == state) == list(range(1000, 1030))
+    # the committed tables, counted again from the rows here
+    counted = {st: by_hand([r for r in rows if r["bag_state"] == st]) for st in ("i", "ii", "iii")}
+    counted["overall"] = by_hand(rows)
+    for state, want in counted.items():
+        block = res["overall"] if state == "overall" else res["states"][state]
+        for k, v in want.items():
+            assert block[k] == (v if v is None else pytest.approx(v)), (state, k)
     # docs/results.md's Table I quotes these counts: it must follow the committed evaluation
     docs = (CK.parents[2] / "docs" / "results.md").read_text()
     counts = " | ".join(
-        f"{100 * b['success_rate']:.1f} % ({b['successes']}/30)" for b in res["states"].values()
+        f"{100 * c['successes'] / c['trials']:.1f} % ({c['successes']}/{c['trials']})"
+        for c in counted.values()
     )
-    assert counts in docs, f"docs/results.md does not quote {name}: {counts}"
+    assert f"| {counts} |" in docs, f"docs/results.md does not quote {name}: {counts}"
 
 
 def test_reproduction_rows_agree_with_checkpoints_and_docs():

@@ -3,6 +3,7 @@ stops the run with the last good checkpoint kept, checkpoints load safely or fai
 
 import pickle
 
+import numpy as np
 import pytest
 import torch
 from tiny import tiny_checkpoint, tiny_config
@@ -96,13 +97,37 @@ def test_nan_stops_the_run_and_keeps_the_last_good_checkpoint(demos, tmp_path, m
 
 
 def test_checkpoint_contents(demos, tmp_path):
+    from zipdpl.data import MARGIN, MIN_RANGE, TACTILE_QUANTILE, DemoDataset, find_demos, load_demo
+    from zipdpl.sim.env import SCENE_VERSION
+
     ck = load_checkpoint(tiny_checkpoint(demos, tmp_path, epochs=1))
     for k in ("model", "optimizer", "epoch", "alpha", "config", "bounds", "version", "rng"):
         assert k in ck, k
     assert ck["variant"] == "D" and ck["config"]["hidden"] == 16
     assert sorted(ck["demo_seeds"]) == [0, 1, 2, 3, 4, 5]
+    assert ck["scene_version"] == SCENE_VERSION
     model, bounds = model_from_checkpoint(ck)
-    assert model.cfg.bins == 50 and bounds.joints_lo.shape == (8,)
+    assert model.cfg.bins == 50
+    # the bounds, by hand with numpy from the six training demos (val_demos=0): each channel's
+    # range (joints: min..max; tactility: the 0.1 %..99.9 % quantiles over ticks and taxels,
+    # channel finger * 3 + axis), at least MIN_RANGE wide, widened to map to [0.1, 0.9]
+    files = find_demos(demos)
+    raw = [load_demo(f) for f in files]
+    joints = np.concatenate([d["joints"] for d in raw]).astype(np.float64)  # (N, 8)
+    tactile = np.concatenate([d["tactile"] for d in raw]).astype(np.float64)  # (N, 2, 4, 4, 3)
+    channels = np.stack([tactile[:, f, :, :, a].ravel() for f in range(2) for a in range(3)])
+    q = TACTILE_QUANTILE
+    for name, lo, hi in (
+        ("joints", joints.min(0), joints.max(0)),
+        ("tactile", np.quantile(channels, q, axis=1), np.quantile(channels, 1 - q, axis=1)),
+    ):
+        mid = (lo + hi) / 2
+        half = np.maximum(hi - lo, MIN_RANGE[name]) / 2 / (1 - 2 * MARGIN)
+        np.testing.assert_allclose(ck["bounds"][f"{name}_lo"], mid - half, rtol=1e-6, atol=1e-7)
+        np.testing.assert_allclose(ck["bounds"][f"{name}_hi"], mid + half, rtol=1e-6, atol=1e-7)
+    # the command offset is the training set's (DemoDataset's, checked against numpy in
+    # tests/test_data_scaling.py)
+    assert torch.equal(ck["command_offset"], DemoDataset(files).command_offset)
     assert not any(p.name.endswith(".tmp") for p in tmp_path.iterdir())  # atomic writes
 
 
@@ -173,7 +198,18 @@ def test_release_is_smaller_loads_and_cannot_resume(demos, tmp_path):
     full = tiny_checkpoint(demos, tmp_path / "run", epochs=1)
     rel = release_checkpoint(full, tmp_path / "D.pt")
     assert rel.stat().st_size < 0.6 * full.stat().st_size
-    assert "optimizer" not in load_checkpoint(rel)
+    a, b = load_checkpoint(full), load_checkpoint(rel)
+    # the same model: every weight equal, bit for bit, and everything else kept but the
+    # training state
+    assert set(a) - set(b) == {"optimizer", "rng", "torch_rng"} and set(b) - set(a) == {
+        "released_from"
+    }
+    assert a["model"].keys() == b["model"].keys()
+    assert all(torch.equal(a["model"][k], b["model"][k]) for k in a["model"])
+    assert all(torch.equal(a["bounds"][k], b["bounds"][k]) for k in a["bounds"])
+    assert torch.equal(a["command_offset"], b["command_offset"])
+    for k in set(b) - {"model", "bounds", "command_offset", "released_from"}:
+        assert a[k] == b[k], k
     Policy.from_checkpoint(rel)
     (tmp_path / "run2").mkdir()
     (tmp_path / "run2" / "checkpoint.pt").write_bytes(rel.read_bytes())
@@ -190,11 +226,19 @@ def test_next_step_joint_error_against_numpy(demos, tmp_path):
     ck = load_checkpoint(tiny_checkpoint(demos, tmp_path, epochs=1))
     model, bounds = model_from_checkpoint(ck)
     files = find_demos(demos)
-    err = next_step_joint_error(model, DemoDataset(files, bounds=bounds))
+    ds = DemoDataset(files, bounds=bounds)
+    err = next_step_joint_error(model, ds)
     raw = np.stack([load_demo(f)["joints"] for f in files]).astype(np.float64)  # (N, T, 8)
     copy = np.abs(np.diff(raw, axis=1)).mean(axis=(0, 1))  # predicting no motion, by hand
     np.testing.assert_allclose(err["copy"], copy, rtol=1e-3, atol=1e-7)
-    assert len(err["model"]) == 8 and all(e > 0 for e in err["model"])
+    # the model's, by hand: its prediction made at t (in [0, 1], scaled back to rad and m with
+    # the bounds) against the joints measured at t + 1, |.| averaged over demos and ticks
+    b = ds.batch(range(len(ds)))
+    with torch.no_grad():
+        pred = model(b["image"], b["tactile"], b["joints"]).joints.double().numpy()  # (N, T, 8)
+    lo, hi = bounds.joints_lo.double().numpy(), bounds.joints_hi.double().numpy()
+    by_hand = np.abs(pred[:, :-1] * (hi - lo) + lo - raw[:, 1:]).mean(axis=(0, 1))  # (8,)
+    np.testing.assert_allclose(err["model"], by_hand, rtol=1e-5, atol=1e-8)
 
 
 def test_windowed_training_makes_more_updates_and_resumes_exactly(demos, tmp_path, monkeypatch):

@@ -127,9 +127,24 @@ def test_collect_command_writes_valid_demos(tmp_path, capsys):
     assert demo["progress"][-1] >= 0.98
 
 
-def test_committed_sample_demos_are_valid():
+def test_committed_sample_demos_are_successes_on_this_scene():
+    """Each committed demo (data/sample/demos/, what the notebooks and the shipped models train
+    on) is a trial the expert won, recorded on the simulator's current scene version, and is the
+    seed and bag state its file name says."""
+    from zipdpl.sim.env import EPISODE_TICKS, SCENE_VERSION, SUCCESS_PROGRESS
+
     files = sorted((Path(__file__).parents[2] / "data" / "sample" / "demos").glob("*.npz"))
     assert len(files) >= 3
-    states = [load_demo(f)["bag_state"] for f in files]
-    assert set(states) == {"i", "ii", "iii"}
+    states = set()
+    for f in files:
+        d = load_demo(f)
+        states.add(d["bag_state"])
+        assert d["scene_version"] == SCENE_VERSION, f.name
+        assert d["success"] and d["final_progress"] >= SUCCESS_PROGRESS, f.name
+        # the recorded progress reaches the end (held there once the bag was open)
+        assert d["progress"][-1] >= np.float32(SUCCESS_PROGRESS), f.name
+        assert d["progress"][-1] == np.float32(d["final_progress"]), f.name
+        assert len(d["joints"]) == EPISODE_TICKS, f.name
+        assert f.name.endswith(f"_{d['bag_state']}_seed{d['seed']}.npz"), f.name
+    assert states == {"i", "ii", "iii"}
     assert sum(f.stat().st_size for f in files) < 25e6

@@ -20,10 +20,6 @@ INFO_KEYS = {
 }
 
 
-def test_bag_states():
-    assert BAG_STATES == ("i", "ii", "iii")
-
-
 def test_spaces_and_first_observation(env):
     assert isinstance(env, gym.Env)
     obs_space = env.observation_space

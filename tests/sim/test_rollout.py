@@ -43,13 +43,13 @@ def test_a_trial_equals_the_loop_written_out(env):
             break
     assert got["ticks"] == info["tick"] == 30
     assert got["progress"] == info["progress"] and got["success"] == info["success"]
-    assert got["load_max"] == info["load_max"] and got["load_mean"] == info["load_mean"]
-    assert got["jammed_ticks"] == jammed
     np.testing.assert_array_equal(np.array(got["frames"]["joints"]), np.array(joints))
     assert got["frames"]["load"] == loads and len(got["frames"]["action"]) == 30
-    # the loads of the summary are the per-tick loads' max and mean (Table II)
-    assert got["load_max"] == pytest.approx(max(loads[1:]))
-    assert got["load_mean"] == pytest.approx(np.mean(loads[1:]))
+    # Table II's figures of a trial: its loads are the per-tick loads' max and mean (after each
+    # tick, not the reset's), its jammed ticks the ticks the resistance law held the slider
+    assert got["load_max"] == pytest.approx(max(loads[1:]), rel=1e-12)
+    assert got["load_mean"] == pytest.approx(np.mean(loads[1:]), rel=1e-12)
+    assert jammed > 0 and got["jammed_ticks"] == jammed  # this trial jams (ticks 5 and 6)
 
 
 def test_the_hook_sees_the_reset_and_every_tick(env):

@@ -1,15 +1,44 @@
-"""meshcat static HTML is written with the animation and per-frame cloth; the bench command runs."""
+"""meshcat static HTML shows MuJoCo's pose of every geom at every recorded frame, with per-frame
+cloth; the viewer mirrors every visible geom; the bench command runs and reports its fields."""
 
-import base64
 import re
 from collections import Counter
 
 import numpy as np
-import umsgpack
+import pytest
+from meshcat_html import (
+    animation_tracks,
+    assert_frames_show,
+    commands,
+    geom_poses,
+    static_transforms,
+)
 
 from zipdpl.sim import bench
 from zipdpl.sim.expert import ScriptedExpert
+from zipdpl.sim.rollout import run_episode
 from zipdpl.sim.viewer import record_html
+
+
+def keep_frames(env, geoms, every, frames):
+    """An ``on_tick`` hook that keeps MuJoCo's pose of ``geoms`` at each frame an
+    ``HtmlRecorder(env, every)`` records: the reset, every ``every`` ticks and the last tick."""
+
+    def hook(tick, obs, info, action):
+        if tick % every == 0 or info["done"]:
+            frames.append(geom_poses(env, geoms))
+
+    return hook
+
+
+def drawn_geoms(cmds) -> list:
+    """(geom id, name) of every MuJoCo geom a page draws, from its node paths."""
+    return [
+        (int(m.group(1)), f"geom{m.group(1)}")
+        for c in cmds
+        if c["type"] == "set_object"
+        and (m := re.fullmatch(r"/meshcat/zipdpl/geom(\d+)/s", c["path"]))
+    ]
 
 
 def test_static_html_animation(env, tmp_path):
@@ -22,53 +51,66 @@ def test_static_html_animation(env, tmp_path):
         every=4,
         max_ticks=12,
     )
-    html = path.read_text()
-    assert len(html) > 500_000  # the bundled viewer is ~0.86 MB: self-contained
-    cmds = [
-        umsgpack.unpackb(base64.b64decode(b))
-        for b in re.findall(r'data:application/octet-binary;base64,([^"]+)"', html)
-    ]
+    assert len(path.read_text()) > 500_000  # the bundled viewer is ~0.86 MB: self-contained
+    cmds = commands(path)
     kinds = Counter(c["type"] for c in cmds)
     assert kinds["set_animation"] == 1
     cloth = {c["path"] for c in cmds if c["type"] == "set_object" and "/cloth/" in c["path"]}
     assert len(cloth) == 12 // 4 + 1  # one cloth mesh per recorded frame
-    assert any("/geom" in c["path"] for c in cmds if c["type"] == "set_object")
+    # the same trial again, keeping MuJoCo's poses: every frame of the page shows them, frame 0
+    # the state after the reset, every node a rotation of scale 1
+    geoms = drawn_geoms(cmds)
+    assert len(geoms) > 20
+    frames = []
+    run_episode(
+        env, ScriptedExpert(env), 0, "iii", max_ticks=12, on_tick=keep_frames(env, geoms, 4, frames)
+    )
+    env.reset(seed=0, options={"bag_state": "iii"})
+    at_reset = geom_poses(env, geoms)
+    assert len(frames) == 4  # ticks 0, 4, 8, 12
+    for p, pose in at_reset.items():  # frame 0 is the state after the reset
+        np.testing.assert_array_equal(frames[0][p], pose)
+    assert_frames_show(animation_tracks(cmds), static_transforms(cmds), frames)
 
 
 def test_recorder_built_before_the_reset_shows_the_scene(tmp_path):
     """``make demo`` builds its recorder before the first reset, when MuJoCo has computed no pose
-    yet: the file's scene must still be the first frame's, every node a rotation of scale 1."""
-    from meshcat_html import animation_tracks, commands, is_rotation, static_transforms
-
+    yet: the file's scene must still be the first frame's, and every frame MuJoCo's poses, every
+    node a rotation of scale 1."""
     from zipdpl.sim import UnzipEnv
-    from zipdpl.sim.rollout import run_episode
     from zipdpl.sim.viewer import HtmlRecorder
 
     env = UnzipEnv()  # a fresh one: never reset, geom_xmat all zeros
     try:
+        assert not env.data.geom_xmat.any()
         rec = HtmlRecorder(env, every=5)
-        run_episode(env, ScriptedExpert(env), 0, "i", max_ticks=10, on_tick=rec.on_tick)
+        frames = []
+        keep = keep_frames(env, rec.viewer.geoms, 5, frames)
+
+        def on_tick(*args):
+            rec.on_tick(*args)
+            keep(*args)
+
+        run_episode(env, ScriptedExpert(env), 0, "i", max_ticks=10, on_tick=on_tick)
         env.reset(seed=0, options={"bag_state": "i"})  # the same state again, as at tick 0
-        at_reset = {
-            f"/meshcat/zipdpl/{p}": env.data.geom_xpos[i].copy() for i, p in rec.viewer.geoms
-        }
+        at_reset = geom_poses(env, rec.viewer.geoms)
         path = rec.save(tmp_path / "t.html")
         rec.close()
     finally:
         env.close()
     cmds = commands(path)
-    static = static_transforms(cmds)
-    tracks = animation_tracks(cmds)
-    assert len(rec.frames) == 3  # the reset, tick 5, tick 10
-    for p, pos in at_reset.items():
-        m = static[p]
-        assert is_rotation(m[:3, :3]), p  # scale 1: not the zero matrix of an unstepped model
-        np.testing.assert_allclose(m[:3, 3], pos, atol=1e-9)  # frame 0 is the state after reset
-        q = tracks[p][".quaternion"]
-        assert len(q) == 3 and np.allclose(np.linalg.norm(q, axis=1), 1.0)
-        np.testing.assert_allclose(tracks[p][".position"][0], pos, atol=1e-9)
+    assert len(rec.frames) == len(frames) == 3  # the reset, tick 5, tick 10
+    assert sorted(rec.viewer.geoms) == sorted(drawn_geoms(cmds))
+    for p, pose in at_reset.items():  # frame 0 is the state after the reset
+        np.testing.assert_array_equal(frames[0][p], pose)
+    assert_frames_show(animation_tracks(cmds), static_transforms(cmds), frames)
     # and the animation moves: the hand's geoms are elsewhere at tick 10
-    moved = [p for p in at_reset if np.linalg.norm(tracks[p][".position"][-1] - at_reset[p]) > 1e-4]
+    tracks = animation_tracks(cmds)
+    moved = [
+        p
+        for p in at_reset
+        if np.linalg.norm(tracks[p][".position"][-1] - at_reset[p][:3, 3]) > 1e-4
+    ]
     assert len(moved) > 5
 
 
@@ -94,9 +136,35 @@ def test_viewer_mirrors_every_visible_geom(env):
     assert mirrored == drawn
 
 
-def test_bench_times_the_render_apart():
+def test_bench_reports_its_fields():
+    """The fields of ``bench`` and how they follow from the two timed episodes; how fast they are
+    is ``make bench``'s to say, not a test's."""
+    import mujoco
+
+    from zipdpl.sim.env import CONTROL_HZ, EPISODE_TICKS, UnzipEnv
+
     r = bench.bench(episodes=1, frames=5)
-    assert r["render_ms"] > 0 and r["episode_no_render_s"] > 0
-    # without the render the same episode cannot be slower by more than timing noise
-    assert r["episode_no_render_s"] < 1.5 * r["episode_s"]
-    assert r["real_time_factor"] == 10.0 / r["episode_s"]
+    assert set(r) == {
+        "episode_s",
+        "ticks_per_s",
+        "real_time_factor",
+        "episode_no_render_s",
+        "ticks_per_s_no_render",
+        "real_time_factor_no_render",
+        "render_ms",
+        "timestep",
+        "physics_steps",
+        "mujoco",
+    }
+    assert r["render_ms"] > 0 and r["episode_s"] > 0 and r["episode_no_render_s"] > 0
+    for suffix in ("", "_no_render"):
+        ep = r["episode" + suffix + "_s"]
+        assert r["ticks_per_s" + suffix] == pytest.approx(EPISODE_TICKS / ep)
+        assert r["real_time_factor" + suffix] == pytest.approx(EPISODE_TICKS / CONTROL_HZ / ep)
+    env = UnzipEnv()
+    try:
+        assert r["timestep"] == env.model.opt.timestep
+        assert r["physics_steps"] == EPISODE_TICKS * env.n_substeps
+    finally:
+        env.close()
+    assert r["mujoco"] == mujoco.__version__
