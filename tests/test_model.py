@@ -6,19 +6,10 @@ from pathlib import Path
 
 import pytest
 import torch
+from tiny import B, T
+from tiny import model_inputs as inputs
 
 from zipdpl.model import VARIANTS, DeepPredictiveModel, ModelConfig, count_parameters, get_variant
-
-B, T = 2, 5
-
-
-def inputs(cfg, b=B, t=T, seed=0):
-    g = torch.Generator().manual_seed(seed)
-    s = cfg.image_size
-    image = torch.rand(b, t, 3, s, s, generator=g)
-    tactile = torch.rand(b, t, 6, 4, 4, generator=g)
-    joints = torch.rand(b, t, cfg.joints, generator=g)
-    return image, tactile, joints
 
 
 def small(variant, **kw):

@@ -42,3 +42,18 @@ def tiny_config(data, out, variant: str = "D", **kw) -> TrainConfig:
 def tiny_checkpoint(data, out, variant: str = "D", **kw) -> Path:
     _, path = train(tiny_config(data, out, variant, **kw), progress_bar=False)
     return path
+
+
+B, T = 2, 5  # batch and sequence length of the model tests' random inputs
+
+
+def model_inputs(cfg, b=B, t=T, seed=0):
+    """Random (image, tactile, joints) sequences in [0, 1] for a model of ``cfg``, from ``seed``."""
+    import torch
+
+    g = torch.Generator().manual_seed(seed)
+    s = cfg.image_size
+    image = torch.rand(b, t, 3, s, s, generator=g)  # (B, T, 3, H, W)
+    tactile = torch.rand(b, t, 6, 4, 4, generator=g)  # (B, T, 6, 4, 4)
+    joints = torch.rand(b, t, cfg.joints, generator=g)  # (B, T, M)
+    return image, tactile, joints

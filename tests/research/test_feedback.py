@@ -7,7 +7,8 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
-from tiny import tiny_checkpoint, tiny_config
+from tiny import T, tiny_checkpoint, tiny_config
+from tiny import model_inputs as inputs
 
 import zipdpl.research.feedback as feedback_mod
 from zipdpl.checkpoint import load_checkpoint, model_from_checkpoint, save_checkpoint
@@ -15,17 +16,6 @@ from zipdpl.data import DemoDataset, find_demos, load_demo
 from zipdpl.model import VARIANTS, DeepPredictiveModel
 from zipdpl.research.feedback import forward_with_feedback, free_running_joint_error
 from zipdpl.train import train
-
-B, T = 2, 5
-
-
-def inputs(cfg, b=B, t=T, seed=0):
-    g = torch.Generator().manual_seed(seed)
-    s = cfg.image_size
-    image = torch.rand(b, t, 3, s, s, generator=g)
-    tactile = torch.rand(b, t, 6, 4, 4, generator=g)
-    joints = torch.rand(b, t, cfg.joints, generator=g)
-    return image, tactile, joints
 
 
 def small(variant):
