@@ -250,6 +250,7 @@ def row_from_results(res: dict, name: str, seed: int, train_s=None, run=None) ->
         "dropped": res["overall"]["dropped"],
         "progress": {k: b["mean_progress"] for k, b in st.items()},  # mean per state
         "drops": {k: b["dropped"] for k, b in st.items()},  # trials that dropped the puller
+        "outcomes": {k: b["outcomes"] for k, b in st.items()},  # how the trials ended, per state
         "train_s": train_s,
         "eval_s": res.get("wall_s"),
         "run": run,

@@ -36,6 +36,7 @@ from zipdpl.data import demo_files
 from zipdpl.experiment import PAPER_LOAD, PAPER_SUCCESS, SETTINGS, experiment
 from zipdpl.fastmode import say
 from zipdpl.sim.bag_states import BAG_STATES
+from zipdpl.sim.rollout import OUTCOMES
 
 BEGIN = "<!-- reproduce: begin (written by python -m zipdpl reproduce; edits here are lost) -->"
 END = "<!-- reproduce: end -->"
@@ -252,6 +253,21 @@ def tables_markdown(rows: list[dict]) -> str:
             f"{r['successes'][k]}/{n} · {r['progress'][k]:.2f} · {r['drops'][k]}" for k in states
         ]
         cells.append(f"{r['successes']['all']}/{3 * n} · {r['mean_progress']:.2f} · {r['dropped']}")
+        lines.append(f"| {r['name']} | {r['seed']} | " + " | ".join(cells) + " |")
+
+    lines += [
+        "",
+        "How each run's trials ended, per bag state: opened / dropped / jammed / stalled / slow "
+        '(docs/simulation.md, "How a trial ended")',
+        "",
+        "| Model | seed | " + " | ".join(f"({s})" for s in states) + " |",
+        "|---" * (len(states) + 2) + "|",
+    ]
+    for r in rows:
+        if "outcomes" in r:
+            cells = [" / ".join(str(r["outcomes"][k][o]) for o in OUTCOMES) for k in states]
+        else:
+            cells = ["not recorded"] * len(states)  # a row from before trials said how they ended
         lines.append(f"| {r['name']} | {r['seed']} | " + " | ".join(cells) + " |")
 
     def load(v):
