@@ -30,9 +30,10 @@ format: $(STAMP)
 	$(VENV)/bin/ruff check --fix .
 	$(VENV)/bin/ruff format .
 
-# JupyterLab on notebooks/, listening on 127.0.0.1 only.
+# JupyterLab, listening on 127.0.0.1 only, opened on notebooks/. It serves the whole repository,
+# so that the notebooks can show the recordings they write under out/.
 lab: $(STAMP)
-	$(VENV)/bin/jupyter lab --ip=127.0.0.1 --notebook-dir=notebooks
+	$(VENV)/bin/jupyter lab --ip=127.0.0.1 --ServerApp.root_dir=. --ServerApp.default_url=/lab/tree/notebooks
 
 # Every speed figure of docs/performance.md, measured on this machine (a few minutes).
 bench: $(STAMP)
