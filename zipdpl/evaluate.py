@@ -262,7 +262,7 @@ def format_table(res: dict) -> str:
             if res.get("epoch") is not None
             else "the arm held still"
         )
-        + f"; warm-up {res.get('warmup_ticks')} ticks"
+        + (f"; warm-up {res.get('warmup_ticks')} ticks" if res.get("epoch") is not None else "")
         + (f"; command smoothing {res['smoothing']}" if res.get("smoothing") else "")
         + (f"; trials cut at {res['max_ticks']} ticks" if res.get("max_ticks") else "")
         if seeds
