@@ -241,11 +241,10 @@ def test_warmup_holds_the_pose_then_sends_predictions(ckpts, env):
 
 
 def test_stand_still_baseline_is_the_held_arm_through_the_same_protocol(env, tmp_path, capsys):
-    from zipdpl.evaluate import STAND_STILL
     from zipdpl.sim.expert import StandStill
     from zipdpl.sim.rollout import run_episode
 
-    res = evaluate(STAND_STILL, trials=1, seed=1000, states=["ii"], max_ticks=25)
+    res = evaluate(StandStill(), trials=1, seed=1000, states=["ii"], max_ticks=25)
     row = res["rows"][0]
     assert row == run_episode(env, StandStill(), 1000, "ii", max_ticks=25)
     assert res["variant"] == "stand still" and res["epoch"] is None
@@ -256,7 +255,7 @@ def test_stand_still_baseline_is_the_held_arm_through_the_same_protocol(env, tmp
     assert a.dtype == np.float32 and a[7] == 0.0
     np.testing.assert_array_equal(a[:7], obs["joints"][:7])
     rc = evaluate_main(["--stand-still", "--trials", "1", "--states", "i", "--max-ticks", "5"])
-    assert rc == 0 and "the arm held still" in capsys.readouterr().out
+    assert rc == 0 and "the controller 'stand still'" in capsys.readouterr().out
 
 
 def test_command_offset_is_the_checkpoints_offset_or_none(ckpts, env):

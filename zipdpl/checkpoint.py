@@ -206,7 +206,7 @@ def checkpoint_name(ckpt: dict) -> str:
 
 def as_checkpoint(source) -> tuple[dict, str]:
     """``source`` is a path (read with ``load_checkpoint``) or a checkpoint dict already loaded;
-    returns the dict and a name for messages."""
+    returns the dict and a name for messages (its path, or "a loaded checkpoint")."""
     if isinstance(source, dict):
-        return source, str(source.get("released_from", "checkpoint"))
+        return source, "a loaded checkpoint"
     return load_checkpoint(source), str(source)

@@ -62,18 +62,16 @@ def check_number(
     ``what`` says what the number is ("a std in rad", ...)."""
     import math
 
-    left, right = "(" if lo_open else "[", ")" if hi_open else "]"
-    interval = f">= {lo}" if hi is None and not lo_open else f"> {lo}" if hi is None else None
-    expected = f"a number {interval}" if interval else f"a number in {left}{lo}, {hi}{right}"
-    if what:
-        expected = f"{what}, {expected}"
-    ok = not isinstance(value, bool) and isinstance(value, int | float) and math.isfinite(value)
-    if ok:
-        ok = (value > lo if lo_open else value >= lo) and (
-            hi is None or (value < hi if hi_open else value <= hi)
-        )
-    if not ok:
-        raise ValueError(f"{name}: expected {expected}, got {value!r}")
+    if hi is None:
+        expected = f"a number {'>' if lo_open else '>='} {lo}"
+    else:
+        expected = f"a number in {'(' if lo_open else '['}{lo}, {hi}{')' if hi_open else ']'}"
+    number = not isinstance(value, bool) and isinstance(value, int | float)
+    if not (number and math.isfinite(value)) or not (
+        (value > lo if lo_open else value >= lo)
+        and (hi is None or (value < hi if hi_open else value <= hi))
+    ):
+        raise ValueError(f"{name}: expected {what + ', ' if what else ''}{expected}, got {value!r}")
     return float(value)
 
 

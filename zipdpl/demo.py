@@ -31,7 +31,7 @@ import numpy as np
 from zipdpl.atomic import write_text
 from zipdpl.checkpoint import SHIPPED
 from zipdpl.checks import check_int
-from zipdpl.fastmode import fast_mode, say
+from zipdpl.fastmode import flag_or_pick
 from zipdpl.sim.bag_states import BAG_STATES
 from zipdpl.sim.env import CONTROL_HZ
 from zipdpl.sim.rollout import run_episode
@@ -221,11 +221,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-html", action="store_true", help="skip the meshcat animation")
     p.add_argument("--warmup", type=int, default=None, help="ticks held still first (policy.py)")
     a = p.parse_args(argv)
-    max_ticks = a.max_ticks
-    if max_ticks is None and (a.fast or fast_mode()):
-        max_ticks = FAST_MAX_TICKS
-        if not a.fast:
-            say(f"trials cut at {max_ticks} ticks", "--max-ticks")
+    if a.fast and a.max_ticks is None:
+        a.max_ticks = FAST_MAX_TICKS
+    max_ticks = flag_or_pick(
+        a.max_ticks, None, FAST_MAX_TICKS, "--max-ticks", "trials cut at {} ticks"
+    )
     t0 = time.time()
     try:
         check_int("--max-ticks", max_ticks, 1, none=True, what="ticks")

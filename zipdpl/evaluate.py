@@ -32,27 +32,20 @@ from tqdm import tqdm
 import zipdpl
 from zipdpl.atomic import atomic_path, check_writable
 from zipdpl.checks import check_int
-from zipdpl.fastmode import fast_mode, say
+from zipdpl.fastmode import flag_or_pick
 from zipdpl.sim.bag_states import BAG_STATES
-from zipdpl.sim.rollout import OUTCOMES, outcome_counts
+from zipdpl.sim.rollout import OUTCOMES, outcome_counts, run_episode
 
 DEFAULT_SEED = 1000  # demos are collected from seed 0 up; evaluation seeds start well above them
 FAST_TRIALS, FAST_MAX_TICKS = 2, 20  # the fast mode's (ZIPDPL_FAST=1) unless typed
-STAND_STILL = "stand-still"  # ``evaluate``'s checkpoint for the baseline that holds the arm still
-
-
-def _trial(env, policy, seed, state, max_ticks):
-    from zipdpl.sim.rollout import run_episode
-
-    return run_episode(env, policy, seed, state, max_ticks=max_ticks)
 
 
 # Worker processes: each builds its own simulator and policy once.
 _worker = {}
 
 
-def _init_worker(checkpoint, command_offset, max_ticks, warmup_ticks, smoothing=0.0):
-    """``checkpoint``: a loaded checkpoint, or None for the stand-still baseline."""
+def _init_worker(source, command_offset, max_ticks, warmup_ticks, smoothing=0.0):
+    """``source``: a loaded checkpoint (its ``Policy`` is built here) or a controller."""
     import torch
 
     torch.set_num_threads(1)
@@ -63,13 +56,12 @@ def _init_worker(checkpoint, command_offset, max_ticks, warmup_ticks, smoothing=
     from zipdpl.sim import UnzipEnv
 
     _worker["env"] = UnzipEnv()
-    if checkpoint is None:
-        from zipdpl.sim.expert import StandStill
-
-        _worker["policy"], _worker["max_ticks"] = StandStill(), max_ticks
+    _worker["max_ticks"] = max_ticks
+    if not isinstance(source, dict):  # a controller such as ``StandStill``: run as it is
+        _worker["policy"] = source
         return
     policy = Policy.from_checkpoint(
-        checkpoint,
+        source,
         use_command_offset=command_offset,
         keep_history=False,
         warmup_ticks=warmup_ticks,
@@ -79,12 +71,13 @@ def _init_worker(checkpoint, command_offset, max_ticks, warmup_ticks, smoothing=
 
         policy = SmoothedPolicy(policy, smoothing)
     _worker["policy"] = policy
-    _worker["max_ticks"] = max_ticks
 
 
 def _run_job(job):
     seed, state = job
-    return _trial(_worker["env"], _worker["policy"], seed, state, _worker["max_ticks"])
+    return run_episode(
+        _worker["env"], _worker["policy"], seed, state, max_ticks=_worker["max_ticks"]
+    )
 
 
 def evaluate(
@@ -100,8 +93,9 @@ def evaluate(
     smoothing: float = 0.0,
 ) -> dict:
     """Run ``trials`` closed-loop trials per bag state; returns the results (``summarise``).
-    ``checkpoint``: a path, or ``STAND_STILL`` for the baseline that holds the arm still
-    (``zipdpl.sim.expert.StandStill``)."""
+    ``checkpoint``: a checkpoint's path (its ``Policy`` is evaluated), or any controller with
+    ``act(obs)`` and a ``name``, run as it is, e.g. ``zipdpl.sim.expert.StandStill()``, the
+    baseline that holds the arm still (a controller must pickle, for ``workers`` > 1)."""
     from zipdpl.checkpoint import checkpoint_name, load_checkpoint
     from zipdpl.policy import WARMUP_TICKS
 
@@ -120,9 +114,10 @@ def evaluate(
         from zipdpl.research.smoothing import check_beta
 
         check_beta(smoothing)
-    baseline = isinstance(checkpoint, str) and checkpoint == STAND_STILL
+    controller = checkpoint if hasattr(checkpoint, "act") else None
     # read once: the workers get the loaded checkpoint
-    ckpt = None if baseline else load_checkpoint(checkpoint)
+    ckpt = None if controller is not None else load_checkpoint(checkpoint)
+    name = checkpoint_name(ckpt) if ckpt else controller.name
     seeds = list(range(seed, seed + trials))
     overlap = sorted(set(seeds) & set(ckpt.get("demo_seeds", []) if ckpt else ()))
     if overlap:
@@ -134,7 +129,7 @@ def evaluate(
     t0 = time.time()
     bar = tqdm(
         total=len(jobs),
-        desc=f"evaluate {checkpoint_name(ckpt) if ckpt else 'stand still'}",
+        desc=f"evaluate {name}",
         disable=not progress_bar,
     )
     rows = []
@@ -142,7 +137,7 @@ def evaluate(
         import torch
 
         threads = torch.get_num_threads()
-        _init_worker(ckpt, command_offset, max_ticks, warmup_ticks, smoothing)  # 1 thread
+        _init_worker(ckpt or controller, command_offset, max_ticks, warmup_ticks, smoothing)
         try:
             for job in jobs:
                 rows.append(_run_job(job))
@@ -156,7 +151,7 @@ def evaluate(
         with ctx.Pool(
             workers,
             initializer=_init_worker,
-            initargs=(ckpt, command_offset, max_ticks, warmup_ticks, smoothing),
+            initargs=(ckpt or controller, command_offset, max_ticks, warmup_ticks, smoothing),
         ) as pool:
             for r in pool.imap_unordered(_run_job, jobs):
                 rows.append(r)
@@ -167,8 +162,8 @@ def evaluate(
     out = summarise(rows, states)
     out.update(
         {
-            "checkpoint": str(checkpoint),
-            "variant": ckpt["variant"] if ckpt else "stand still",
+            "checkpoint": str(checkpoint) if ckpt else None,
+            "variant": ckpt["variant"] if ckpt else name,
             "epoch": ckpt["epoch"] if ckpt else None,
             "trials_per_state": trials,
             "seeds": [seeds[0], seeds[-1]],
@@ -260,7 +255,7 @@ def format_table(res: dict) -> str:
         + (
             f"checkpoint {res.get('checkpoint')} (epoch {res.get('epoch')})"
             if res.get("epoch") is not None
-            else "the arm held still"
+            else f"the controller {name!r}"
         )
         + (f"; warm-up {res.get('warmup_ticks')} ticks" if res.get("epoch") is not None else "")
         + (f"; command smoothing {res['smoothing']}" if res.get("smoothing") else "")
@@ -322,21 +317,18 @@ def main(argv: list[str] | None = None) -> int:
         "--no-command-offset", action="store_true", help="send the raw predictions (policy.py)"
     )
     a = p.parse_args(argv)
-    trials, max_ticks = a.trials, a.max_ticks
-    if fast_mode():  # a flag the user typed wins; what the fast mode shrank is said
-        if trials is None:
-            trials = FAST_TRIALS
-            say(f"{trials} trials per bag state", "--trials")
-        if max_ticks is None:
-            max_ticks = FAST_MAX_TICKS
-            say(f"trials cut at {max_ticks} ticks", "--max-ticks")
-    trials = 30 if trials is None else trials
+    from zipdpl.sim.expert import StandStill
+
+    trials = flag_or_pick(a.trials, 30, FAST_TRIALS, "--trials", "{} trials per bag state")
+    max_ticks = flag_or_pick(
+        a.max_ticks, None, FAST_MAX_TICKS, "--max-ticks", "trials cut at {} ticks"
+    )
     try:
         for flag, path in (("--json", a.json), ("--csv", a.csv)):
             if path is not None:  # before the trials, not after them
                 check_writable(flag, path)
         res = evaluate(
-            STAND_STILL if a.stand_still else a.checkpoint,
+            StandStill() if a.stand_still else a.checkpoint,
             trials=trials,
             seed=a.seed,
             workers=a.workers,

@@ -29,3 +29,15 @@ def pick(full, fast):
 def say(shrunk: str, flag: str) -> None:
     """Print that the fast mode set ``shrunk`` ("2 epochs") and which ``flag`` would win over it."""
     print(f"fast mode ({ENV_VAR}): {shrunk} ({flag} wins)", flush=True)
+
+
+def flag_or_pick(typed, full, fast, flag: str, shrunk: str):
+    """A command-line value: ``typed`` where the user typed it (not None), else ``pick(full,
+    fast)``; in the fast mode that says what it set: ``shrunk`` with ``{}`` for the value
+    ("{} trials per bag state") and the ``flag`` that would win."""
+    if typed is not None:
+        return typed
+    if not fast_mode():
+        return full
+    say(shrunk.format(fast), flag)
+    return fast

@@ -34,7 +34,7 @@ from zipdpl.atomic import write_text
 from zipdpl.checks import check_int
 from zipdpl.data import demo_files
 from zipdpl.experiment import PAPER_LOAD, PAPER_SUCCESS, SETTINGS, experiment
-from zipdpl.fastmode import say
+from zipdpl.fastmode import flag_or_pick
 from zipdpl.sim.bag_states import BAG_STATES
 from zipdpl.sim.rollout import OUTCOMES
 
@@ -373,9 +373,7 @@ def main(argv=None) -> int:
             write_tables(rows)
             print(tables_markdown(rows))
         else:
-            setting = a.setting or zipdpl.pick("paper", "fast")
-            if a.setting is None and zipdpl.fast_mode():
-                say(f"the setting {setting!r}: {SETTINGS[setting]}", "--setting")
+            setting = flag_or_pick(a.setting, "paper", "fast", "--setting", "the setting {!r}")
             rows = reproduce(a.models, a.seeds, setting, a.workers, a.data, a.out)
             where = destinations(setting, a.out)
             if where["doc"] is None:  # another setting: the tables here, the docs left alone

@@ -183,5 +183,7 @@ class StandStill:
     the gripper shut (as the policy's warm-up holds it). ``python -m zipdpl evaluate --stand-still``
     runs it with the paper's protocol."""
 
+    name = "stand still"
+
     def act(self, obs) -> np.ndarray:
         return np.append(np.asarray(obs["joints"], np.float32)[:7], 0.0).astype(np.float32)

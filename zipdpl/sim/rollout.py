@@ -93,6 +93,7 @@ def run_episode(
     controller: Controller,
     seed: int,
     bag_state: str,
+    *,
     record: bool = False,
     max_ticks: int | None = None,
     on_tick=None,
