@@ -35,3 +35,9 @@ def test_checkpoint_names_its_model(demos, tmp_path):
     # the tiny sizes differ from B's, and are named in the order of their fields' names
     want = "B" + "".join(f"+{k}={v}" for k, v in sorted(TINY.items()))
     assert checkpoint_name(ckpt) == want
+    # names count from the recipe's form (the step output): the paper's own form says so
+    paper = load_checkpoint(
+        tiny_checkpoint(demos, tmp_path / "d", epochs=1, variant="D", joint_output="angle")
+    )
+    tiny = {**TINY, "joint_output": "angle"}
+    assert checkpoint_name(paper) == "D" + "".join(f"+{k}={v}" for k, v in sorted(tiny.items()))

@@ -142,6 +142,13 @@ def test_reproduce_resumes_and_writes_the_tables(demos, tmp_path):
     kw2 = dict(kw, trials=2)
     (other,) = reproduce("A", seeds=(0,), progress_bar=False, **kw2, **dirs)
     assert other["trials_per_state"] == 2 and (tmp_path / "runs" / "A_s0").exists()
+    # a row of another simulator or another length of training is not kept either: it runs
+    row_file = tmp_path / "rows" / "D_s0.json"
+    for key, stale in (("scene_version", "1"), ("epochs", 300)):
+        shutil.rmtree(tmp_path / "runs")
+        row_file.write_text(json.dumps({**json.loads(row_file.read_text()), key: stale}))
+        (again,) = reproduce("D", seeds=(0,), progress_bar=False, **kw, **dirs)
+        assert (tmp_path / "runs" / "D_s0").exists() and again[key] != stale, key
     with pytest.raises(ValueError, match="letters among ABCDE"):
         reproduce("AX", **kw, **dirs)
 

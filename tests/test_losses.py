@@ -110,6 +110,45 @@ def test_combined_loss_without_smt_and_tactility():
     assert terms.total.item() == pytest.approx(terms.image.item() + want, rel=1e-6)
 
 
+def _small_steps(b=2, t=4, seed=0):
+    """Joint sequences that move by small steps (as a robot's do), with one step beyond the head's
+    range of +-0.05 (to see the clipping)."""
+    g = torch.Generator().manual_seed(seed)
+    joints = 0.5 + torch.cumsum(0.03 * (torch.rand(b, t, 8, generator=g) - 0.5), dim=1)
+    joints[0, 2, 3] = joints[0, 1, 3] + 0.08  # a step of 0.08 > 0.05: its code clips to 1
+    return joints
+
+
+@pytest.mark.parametrize("variant", ["D", "C"])
+def test_combined_loss_with_the_step_output_codes_the_step(variant):
+    """joint_output="step": the head's target is 0.5 + (a_{t+1} - a_t) / step_range, clipped to
+    [0, 1], written out here in numpy; SMT over it (D) or the MSE of the code (C)."""
+    torch.manual_seed(0)
+    cfg = dataclasses.replace(VARIANTS[variant], bins=30, hidden=8, joint_output="step")
+    model = DeepPredictiveModel(cfg)
+    image, tactile, _ = _batch(cfg)
+    joints = _small_steps()
+    out = model(image, tactile, joints)
+    # the output: the present joints plus the step the head codes
+    a = joints.double().numpy()
+    y = out.joint_code.double().detach().numpy()
+    np.testing.assert_allclose(out.joints.detach().numpy(), a + 0.1 * (y - 0.5), atol=1e-6)
+    assert torch.equal(out.step_origin, joints)
+    terms = combined_loss(out, image, tactile, joints, alpha=0.0, smt=getattr(model, "smt", None))
+    code = np.clip(0.5 + (a[:, 1:] - a[:, :-1]) / 0.1, 0, 1)  # (B, T-1, M)
+    assert code[0, 1, 3] == 1.0
+    if variant == "C":
+        want = ((y[:, :-1] - code) ** 2).mean()
+    else:
+        c = np.linspace(0, 1, 30)
+        s = np.exp(-((c - code[..., None]) ** 2) / cfg.sigma)
+        s /= s.sum(-1, keepdims=True)
+        lg = out.joint_logits[:, :-1].double().detach().numpy()
+        log_soft = lg - np.log(np.exp(lg).sum(-1, keepdims=True))
+        want = (-(s * log_soft).sum(-1) / 30).mean()
+    assert terms.joints.item() == pytest.approx(want, rel=1e-5)
+
+
 def test_alpha_schedule_counts_epochs():
     s = AlphaSchedule()
     assert s(0) == pytest.approx(1e-4)

@@ -4,6 +4,7 @@ import dataclasses
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from tiny import B, T
@@ -200,3 +201,30 @@ def test_attention_maps_give_the_attention_points():
     xs, ys = model.soft_argmax.grid(16, 16)
     expect = torch.stack([(w.sum(2) * xs).sum(-1), (w.sum(3) * ys).sum(-1)], dim=-1)
     torch.testing.assert_close(expect, pts, atol=1e-6, rtol=0)
+
+
+@pytest.mark.parametrize("joint_output, low, high", [("step", 0.9, 1.1), ("angle", -0.5, 0.5)])
+def test_the_step_output_follows_the_present_joints(joint_output, low, high):
+    """The step form tracks the arm by construction: moving one present joint by 0.01 moves that
+    joint's prediction by about as much (gain ~1) in an untrained model; the angle form's gain is
+    whatever its weights make of it (the issue's trained models: 0.01-0.05)."""
+    torch.manual_seed(0)
+    cfg = dataclasses.replace(VARIANTS["D"], bins=50, hidden=16, joint_output=joint_output)
+    model = DeepPredictiveModel(cfg).eval()
+    image, tactile, joints = inputs(cfg, t=3)
+    moved = joints.clone()
+    moved[:, -1, 2] += 0.01
+    with torch.no_grad():
+        a = model(image, tactile, joints).joints[:, -1, 2]
+        b = model(image, tactile, moved).joints[:, -1, 2]
+    gain = ((b - a) / 0.01).numpy()
+    assert np.all(gain > low) and np.all(gain < high), gain
+    if joint_output == "angle":
+        assert model(image, tactile, joints).step_origin is None
+
+
+def test_joint_output_is_checked():
+    with pytest.raises(ValueError, match="joint_output: expected 'angle' or 'step'"):
+        ModelConfig(joint_output="delta")
+    with pytest.raises(ValueError, match="step_range"):
+        ModelConfig(step_range=0.0)

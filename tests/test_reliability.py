@@ -45,7 +45,7 @@ def _refuse(what):
 def _tiny_train_argv(demos, out, epochs):
     sets = [f"{k}={','.join(map(str, v)) if isinstance(v, tuple) else v}" for k, v in TINY.items()]
     argv = ["--data", str(demos), "--out", str(out), "--epochs", str(epochs), "--val", "0"]
-    argv += ["--batch-size", "3", "--threads", "1", "--checkpoint-every", "1"]
+    argv += ["--batch-size", "3", "--threads", "1", "--checkpoint-every", "1", "--window", "none"]
     return argv + [x for s in sets for x in ("--set", s)]
 
 

@@ -17,25 +17,35 @@ CK = Path(__file__).resolve().parents[1] / "data" / "sample" / "checkpoints"
 
 
 def test_shipped_checkpoint_loads_as_model_d():
+    """The shipped D is the default recipe of ``python -m zipdpl train`` on the 36 demos of
+    today's scene, and its committed evaluation ran on that scene."""
+    from zipdpl.checkpoint import checkpoint_name
+    from zipdpl.train import DEFAULT_EPOCHS, TrainConfig
+
     ck = load_checkpoint(CK / "D.pt")
-    assert ck["variant"] == "D" and ck["epoch"] == 300 and "optimizer" not in ck
+    assert ck["variant"] == "D" and ck["epoch"] == DEFAULT_EPOCHS and "optimizer" not in ck
     assert len(ck["train_files"]) == 36 and sorted(ck["demo_seeds"]) == list(range(36))
-    # trained on the demos of scene version 1 (before the grasp issue); its committed evaluation
-    # ran on the scene the simulator builds today, and says on which the model was trained
+    assert checkpoint_name(ck) == "D" and ck["config"]["joint_output"] == "step"
+    recipe = TrainConfig()
+    for k in ("lr", "window", "labels", "joint_output", "joints_noise", "image_noise"):
+        assert ck["train_config"][k] == getattr(recipe, k), k
     res = json.loads((CK / "D.eval.json").read_text())
-    assert res["scene_version"] == SCENE_VERSION
-    assert res["trained_scene_version"] == ck["scene_version"] == "1"
+    assert res["scene_version"] == res["trained_scene_version"] == ck["scene_version"]
+    assert ck["scene_version"] == SCENE_VERSION
     policy = Policy.from_checkpoint(CK / "D.pt", variant="D")
-    assert policy.command_offset[7] == pytest.approx(-0.003, abs=2e-4)
+    # the commands are the labels: no offset on the arm; the gripper's squeeze (commanded shut,
+    # measured 0.7 mm open on the puller)
+    assert float(policy.command_offset[:7].abs().max()) == 0.0
+    assert policy.command_offset[7] == pytest.approx(-0.0007, abs=2e-4)
 
 
 def committed_trials():
-    """Two committed trials of the shipped D's evaluation: the one that dropped the puller
-    soonest and the opened one that took fewest ticks (both short: ~5 s together)."""
+    """Two committed trials of the shipped D's evaluation: the failed one that got least far (it
+    ran the whole 10 s; none dropped the puller) and the opened one that took fewest ticks."""
     rows = json.loads((CK / "D.eval.json").read_text())["rows"]
-    dropped = min((r for r in rows if r["outcome"] == "dropped"), key=lambda r: r["ticks"])
+    failed = min((r for r in rows if not r["success"]), key=lambda r: r["progress"])
     opened = min((r for r in rows if r["outcome"] == "opened"), key=lambda r: r["ticks"])
-    return [dropped, opened]
+    return [failed, opened]
 
 
 @pytest.mark.parametrize("row", committed_trials(), ids=lambda r: r["outcome"])
@@ -139,9 +149,14 @@ def test_reproduction_rows_agree_with_checkpoints_and_docs():
         for state, k in r["successes"].items():
             total = 3 * n if state == "all" else n
             assert r["success"][state] == pytest.approx(k / total)
-        if r["seed"] == first:  # the released checkpoint is that run's
+        # the committed ablation is scene version 1's, trained 300 epochs with the previous
+        # recipe; the released A, B, C and E are its first seed's runs. D's row came from the
+        # previous shipped D, which the recipe's D has replaced (docs/results.md says so)
+        assert r["epochs"] == 300
+        if r["seed"] == first and r["name"] != "D":
             ck = load_checkpoint(CK / f"{r['name']}.pt")
-            assert ck["variant"] == r["name"] and ck["epoch"] == r["epochs"] == 300
-            assert sorted(ck["demo_seeds"]) == list(range(36))
+            assert ck["variant"] == r["name"] and ck["epoch"] == r["epochs"]
+            assert sorted(ck["demo_seeds"]) == list(range(36)) and ck["scene_version"] == "1"
+    assert load_checkpoint(CK / "D.pt")["epoch"] != 300
     docs = (CK.parents[2] / "docs" / "results.md").read_text()
     assert f"{BEGIN}\n{tables_markdown(rows)}\n{END}" in docs, "run reproduce --tables-only"

@@ -16,14 +16,40 @@ from zipdpl.policy import Policy
 from zipdpl.train import TrainingDiverged, read_log, train
 
 
-def test_loss_decreases(demos, tmp_path):
-    tc = tiny_config(demos, tmp_path, epochs=25, lr=1e-2, val_demos=3, val_every=5)
+def smt_floor(tc) -> float:
+    """The least g_a can be on ``tc``'s training demos: the entropy of the SMT targets (a
+    cross-entropy never falls below it), computed here from the labels, the step code and Eq. SMT
+    written out in numpy."""
+    from zipdpl.data import DemoDataset, find_demos, split_demos
+
+    cfg = tc.model_config()
+    train_files, _ = split_demos(find_demos(tc.data), tc.val_demos, tc.seed)
+    b = DemoDataset(train_files, labels=tc.labels).batch(range(len(train_files)))
+    y = b["joints_target"][:, 1:].double().numpy()  # (N, T-1, 8) labels of the predictions
+    if cfg.joint_output == "step":
+        y = np.clip(0.5 + (y - b["joints"][:, :-1].double().numpy()) / cfg.step_range, 0, 1)
+    centres = np.linspace(0.0, 1.0, cfg.bins)  # c_j = j / (J - 1)
+    logits = -((centres - y[..., None]) ** 2) / cfg.sigma
+    p = np.exp(logits - logits.max(-1, keepdims=True))
+    p /= p.sum(-1, keepdims=True)
+    return float(-(p * np.log(np.maximum(p, 1e-300))).sum(-1).mean() / cfg.bins)
+
+
+@pytest.mark.parametrize("joint_output", ["step", "angle"])
+def test_loss_decreases(demos, tmp_path, joint_output):
+    tc = tiny_config(
+        demos, tmp_path, epochs=25, lr=1e-2, val_demos=3, val_every=5, joint_output=joint_output
+    )
     train(tc, progress_bar=False)
     rows = read_log(tmp_path / "log.jsonl")
     assert [r["epoch"] for r in rows] == list(range(25))
     first, last = rows[0], rows[-1]
-    for term in ("image", "tactile", "joints"):
+    for term in ("image", "tactile"):
         assert last[term] < 0.95 * first[term], term
+    # g_a is a cross-entropy against broad SMT targets: what can fall is its excess over their
+    # entropy (with the step form the targets sit near 0.5, and g_a starts near that floor)
+    floor = smt_floor(tc)
+    assert first["joints"] > floor and last["joints"] - floor < 0.7 * (first["joints"] - floor)
     assert "val_total" in last and (tmp_path / "loss.png").stat().st_size > 1000
     # alpha per epoch, from the schedule (1e-4 at epoch 0, 0.1 from alpha_end_epoch = 2 on)
     assert rows[0]["alpha"] == pytest.approx(1e-4) and rows[2]["alpha"] == pytest.approx(0.1)
@@ -148,7 +174,7 @@ def test_checkpoint_contents(demos, tmp_path):
         np.testing.assert_allclose(ck["bounds"][f"{name}_hi"], mid + half, rtol=1e-6, atol=1e-7)
     # the command offset is the training set's (DemoDataset's, checked against numpy in
     # tests/test_data_scaling.py)
-    assert torch.equal(ck["command_offset"], DemoDataset(files).command_offset)
+    assert torch.equal(ck["command_offset"], DemoDataset(files, labels="commands").command_offset)
     assert not any(p.name.endswith(".tmp") for p in tmp_path.iterdir())  # atomic writes
 
 
@@ -313,9 +339,42 @@ def test_validation_epochs_log_the_fit_in_mrad(demos, tmp_path):
     assert all("val_next_step_mrad" in r and "val_copy_mrad" in r for r in rows)
     ck = load_checkpoint(path)
     model, bounds = model_from_checkpoint(ck, path)
-    val = DemoDataset([Path(demos) / f for f in ck["val_files"]], bounds=bounds)
+    files = [Path(demos) / f for f in ck["val_files"]]
+    val = DemoDataset(files, bounds=bounds, labels="commands")
     err = next_step_joint_error(model, val)
     assert rows[-1]["val_next_step_mrad"] == pytest.approx(
         1000 * np.mean(err["model"][:7]), abs=1e-3
     )
     assert rows[-1]["val_copy_mrad"] == pytest.approx(1000 * np.mean(err["copy"][:7]), abs=1e-3)
+    # the labels are the commands (the default): copying errs by |q_t - action_t|, from the files
+    # (both clipped to the training set's range, as the validation batches are)
+    lo, hi = (np.asarray(bounds.joints_lo)[:7], np.asarray(bounds.joints_hi)[:7])
+    gaps = [
+        np.abs(np.clip(d["joints"][:-1, :7], lo, hi) - np.clip(d["action"][:-1, :7], lo, hi))
+        for d in map(load_demo, files)
+    ]
+    assert rows[-1]["val_copy_mrad"] == pytest.approx(1000 * np.mean(gaps), rel=1e-4)
+
+
+def test_windows_stay_in_the_demos_motion(demos, tmp_path):
+    """A demo that opened the bag early holds its last frame to the end (zipdpl/sim/collect.py);
+    the recipe's windows are drawn before those held frames, the first of each demo at tick 0."""
+    from zipdpl.data import DemoDataset, find_demos
+    from zipdpl.train import window_starts
+
+    files = find_demos(demos)
+    d = load_demo(files[0])
+    for k in ("image", "tactile", "joints", "action", "load", "progress"):
+        d[k][12:] = d[k][11]  # moved to tick 11, then held (ticks 11-19 are one frame)
+    save_demo(tmp_path / files[0].name, **d)
+    ds = DemoDataset([tmp_path / files[0].name, *files[1:]])
+    assert ds.motion_ticks[0] == 12 and ds.motion_ticks[1:] == [20] * (len(files) - 1)
+    seen = []
+    for epoch in range(30):
+        items, starts = window_starts(ds, 5, torch.Generator().manual_seed(epoch))
+        assert sorted(items.tolist()) == sorted(list(range(len(files))) * 4)  # 20 // 5 each
+        for i in range(len(files)):
+            s = starts[items == i]
+            assert 0 in s.tolist() and int(s.max()) <= ds.motion_ticks[i] - 5
+        seen += starts[items == 0].tolist()
+    assert set(seen) == set(range(8))  # every start 0 .. 12 - 5 is drawn

@@ -33,6 +33,7 @@ def tiny_config(data, out, variant: str = "D", **kw) -> TrainConfig:
         val_demos=0,
         checkpoint_every=1,
         alpha_end_epoch=2,
+        window=None,  # the 20-tick tiny demos are shorter than the recipe's windows
         threads=1,
     )
     base.update(kw)

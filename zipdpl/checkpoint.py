@@ -195,12 +195,18 @@ def model_from_checkpoint(ckpt: dict, path="checkpoint") -> tuple[DeepPredictive
 
 
 def checkpoint_name(ckpt: dict) -> str:
-    """The model a checkpoint holds: "D", or "D+num_points=8" for a changed variant."""
-    from zipdpl.model import VARIANTS
+    """The model a checkpoint holds: "D", or "D+num_points=8" for a changed variant. The
+    differences count from the variant as the training recipe builds it (its joint output,
+    ``zipdpl.model.RECIPE_JOINT_OUTPUT``): the paper's own form is "D+joint_output=angle"."""
+    from zipdpl.model import RECIPE_JOINT_OUTPUT, VARIANTS
 
     variant = ckpt["variant"]
     cfg = config_from_dict(ckpt["config"])
-    diff = cfg.differences(VARIANTS[variant]) if variant in VARIANTS else {}
+    diff = {}
+    if variant in VARIANTS:
+        diff = cfg.differences(
+            dataclasses.replace(VARIANTS[variant], joint_output=RECIPE_JOINT_OUTPUT)
+        )
     return variant + "".join(f"+{k}={v}" for k, v in sorted(diff.items()))
 
 

@@ -334,6 +334,38 @@ class Bounds:
 
 _BOUND_KEYS = ("joints_lo", "joints_hi", "tactile_lo", "tactile_hi")
 
+LABELS = ("next_joints", "commands")
+"""What the joint predictions learn (``TrainConfig.labels``): "next_joints", the joints measured
+at t + 1 (the paper's next-step prediction), or "commands", the arm targets the expert sent at t
+(its gripper: the measured opening, as its command is always "shut")."""
+
+
+def motion_ticks(demo: dict) -> int:
+    """The ticks of a demo up to and including its last real frame: the length before the final
+    frame is held (a demo padded after an early success repeats its last frame exactly; one that
+    ran to the end has none repeated and counts all its ticks)."""
+    j, image = demo["joints"], demo["image"]
+    t = len(j)
+    while t > 1 and np.array_equal(j[t - 2], j[-1]) and np.array_equal(image[t - 2], image[-1]):
+        t -= 1
+    return t
+
+
+def demo_labels(demo: dict, labels: str = "next_joints") -> np.ndarray:
+    """The labels of one demo's joint predictions, (T, 8) rad / m, entry t + 1 for the prediction
+    made at t (entry 0 labels nothing: it is the first joints). A demo's own ``joints_target``
+    wins (blended rollouts, noisy demos: the expert's plan); else ``labels``: "next_joints" is
+    ``joints`` itself, "commands" puts the arm's command of tick t at entry t + 1. A robot whose
+    servos lag its commands moves less per tick than it was told; a model that learns the
+    measured next angles and sends them as commands falls that much short every tick, one that
+    learns the commands does not (docs/training.md)."""
+    if "joints_target" in demo:
+        return np.asarray(demo["joints_target"], np.float32)
+    y = np.array(demo["joints"], np.float32)
+    if labels == "commands":
+        y[1:, :7] = demo["action"][:-1, :7]
+    return y
+
 
 class DemoDataset(torch.utils.data.Dataset):
     """Demo sequences scaled to [0, 1], for training: ``dataset[i]`` is a dict of
@@ -344,7 +376,10 @@ class DemoDataset(torch.utils.data.Dataset):
     trainer uses; images stay uint8 in memory until then: 36 demos take 88 MB).
     """
 
-    def __init__(self, files, bounds: Bounds | None = None):
+    def __init__(self, files, bounds: Bounds | None = None, labels: str = "next_joints"):
+        if labels not in LABELS:
+            raise ValueError(f"labels: expected one of {LABELS}, got {labels!r}")
+        self.labels = labels
         self.files = [Path(f) for f in files]
         if not self.files:
             raise ValueError("DemoDataset: no demo files given")
@@ -369,17 +404,23 @@ class DemoDataset(torch.utils.data.Dataset):
         self._image = torch.from_numpy(np.stack([d["image"] for d in demos]))  # (N,T,H,W,3) u8
         self._tactile = self.bounds.scale_tactile(np.stack([d["tactile"] for d in demos]))
         self._joints = self.bounds.scale_joints(np.stack([d["joints"] for d in demos]))
-        # the labels of the joint predictions, where a demo has its own (blended rollouts)
-        self.has_joints_target = any("joints_target" in d for d in demos)
+        # the labels of the joint predictions (entry t + 1: the label of the prediction made
+        # at t): a demo's own (blended rollouts, noisy demos), else ``labels``'
+        targets = [demo_labels(d, labels) for d in demos]  # (T, 8) each, rad / m
+        self.has_joints_target = labels == "commands" or any("joints_target" in d for d in demos)
         if self.has_joints_target:
-            self._joints_target = self.bounds.scale_joints(
-                np.stack([d.get("joints_target", d["joints"]) for d in demos])
-            )
-        # what the demos commanded beyond what the joints then reached: the mean of
-        # action_t - joints_{t+1}, per joint (rad, m). ~0 for the stiff arm servos; about -3 mm
-        # for the gripper, commanded shut (0) while its fingers stop on the 3 mm puller.
-        gaps = np.concatenate([d["action"][:-1] - d["joints"][1:] for d in demos])  # (N, 8)
+            self._joints_target = self.bounds.scale_joints(np.stack(targets))
+        # what the demos commanded beyond the labels: the mean of action_t - label_{t+1}, per
+        # joint (rad, m), added to the policy's targets. With the next joints as labels it is ~0
+        # for the stiff arm servos and about -0.7 mm for the gripper, commanded shut (0) while
+        # its fingers stop on the puller; with the commands as labels, 0 for the arm.
+        gaps = np.concatenate(
+            [d["action"][:-1] - y[1:] for d, y in zip(demos, targets, strict=True)]
+        )
         self.command_offset = torch.from_numpy(gaps.mean(axis=0).astype(np.float32))  # (8,)
+        # where each demo's motion ends: a demo that opened the bag early holds its final frame
+        # to the 200th tick (zipdpl/sim/collect.py); those held ticks teach only "stand still"
+        self.motion_ticks = [motion_ticks(d) for d in demos]
 
     def __len__(self) -> int:
         return len(self.files)

@@ -23,6 +23,9 @@ import zipdpl
 from zipdpl.atomic import write_text
 from zipdpl.model import VARIANTS, ModelConfig, get_variant
 from zipdpl.sim.env import SCENE_VERSION
+from zipdpl.train import DEFAULT_EPOCHS, TrainConfig
+
+DEFAULT_WINDOW, DEFAULT_LR = TrainConfig.window, TrainConfig.lr
 
 # The paper's Table I (success rate, %) and Table II (fingertip load, N), as printed.
 PAPER_SUCCESS = {
@@ -55,12 +58,12 @@ class Setting:
 
 
 SETTINGS = {
-    # what `reproduce` runs: the shipped model D's training (docs/results.md), 30 trials per state
-    "paper": Setting(epochs=300, window=None, lr=1e-3, trials=30),
-    # for a class: about 4 minutes of training on a 2-core laptop, 10 trials per state. Windows
-    # and a larger lr fit the demos fastest per minute (docs/training.md), which is what a class
-    # needs; they do not make a better controller (docs/results.md)
-    "class": Setting(epochs=40, window=50, lr=1e-2, trials=10),
+    # what `reproduce` runs: the shipped model D's training, the default of `python -m zipdpl
+    # train` (docs/training.md), and the paper's protocol of 30 trials per state
+    "paper": Setting(epochs=DEFAULT_EPOCHS, window=DEFAULT_WINDOW, lr=DEFAULT_LR, trials=30),
+    # for a class: the recipe cut to 40 epochs (about 5 minutes of training on a 2-core laptop),
+    # 10 trials per state; a shorter run than the recipe's, so a weaker controller (notebook 08)
+    "class": Setting(epochs=40, window=DEFAULT_WINDOW, lr=DEFAULT_LR, trials=10),
     # for tests and ZIPDPL_FAST: seconds; the numbers mean nothing
     "fast": Setting(epochs=1, window=50, lr=1e-2, trials=1, max_ticks=20),
 }
@@ -254,6 +257,7 @@ def row_from_results(res: dict, name: str, seed: int, train_s=None, run=None) ->
         "progress": {k: b["mean_progress"] for k, b in st.items()},  # mean per state
         "drops": {k: b["dropped"] for k, b in st.items()},  # trials that dropped the puller
         "outcomes": {k: b["outcomes"] for k, b in st.items()},  # how the trials ended, per state
+        "scene_version": res.get("scene_version"),  # the simulator the trials ran on
         "train_s": train_s,
         "eval_s": res.get("wall_s"),
         "run": run,

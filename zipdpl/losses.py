@@ -88,6 +88,13 @@ def point_loss(predicted_points: torch.Tensor, next_points: torch.Tensor) -> tor
     return F.mse_loss(predicted_points, next_points)
 
 
+def step_code(next_joints, joints, step_range: float) -> torch.Tensor:
+    """The head's target with joint_output="step": y = 0.5 + (a_{t+1} - a_t) / step_range,
+    clipped to [0, 1] (a step beyond the range is learnt as the largest one the head can give).
+    Where the input a_t is noisy (training), the target step also carries the way back."""
+    return (0.5 + (next_joints - joints) / step_range).clamp(0.0, 1.0)
+
+
 def combined_loss(
     out, image, tactile, joints, alpha: float, smt=None, joints_weight: float = 1.0
 ) -> LossTerms:
@@ -116,14 +123,17 @@ def combined_loss(
                 "tactile: the model predicted tactility; expected the target, got None"
             )
         g_p = tactile_loss(out.tactile[:, :-1], tactile[:, 1:])
+    code = joints[:, 1:]  # (B, T-1, M): a_{t+1}, what the head's value y should be
+    if out.step_origin is not None:  # joint_output="step" (not in the paper): y codes the step
+        code = step_code(code, out.step_origin[:, :-1], out.step_range)
     if out.joint_logits is not None:
         if smt is None:
             raise ValueError("smt: the model uses SMT; pass its SoftmaxTransform (model.smt)")
         with torch.no_grad():
-            target = smt.encode(joints[:, 1:])  # (B, T-1, M, J) = S(a_{t+1})
+            target = smt.encode(code)  # (B, T-1, M, J) = S(a_{t+1}), or S(coded step)
         g_a = smt_joint_loss(out.joint_logits[:, :-1], target)
     else:
-        g_a = joint_mse_loss(out.joints[:, :-1], joints[:, 1:])
+        g_a = joint_mse_loss(out.joint_code[:, :-1], code)
     g_f = point_loss(out.predicted_points[:, :-1], out.points[:, 1:])
 
     total = g_i + float(joints_weight) * g_a + alpha * g_f

@@ -67,6 +67,17 @@ class ModelConfig:
     """"cnn" (model D) or "fc" (model E): how tactile features are extracted."""
     tactile_features: int = 16
     """Size of the tactile feature vector fed to the LSTM."""
+    joint_output: str = "angle"
+    """What the joint head predicts. "angle": the joints at t+1 themselves (the paper).
+    "step": the step from the present joints, a^_{t+1} = a_t + step_range x (y - 0.5), where
+    y in [0, 1] is what the head gives (SMT-decoded, or a sigmoid without SMT). Not in the paper:
+    a model that predicts the angle must rebuild the present pose from its inputs every tick,
+    and ours did not (it replayed a trajectory; docs/training.md); the step form tracks the arm by
+    construction. The same switch serves all five models."""
+    step_range: float = 0.1
+    """With joint_output="step": the width of the steps the head can express, in scaled units
+    ([0, 1] over the demos' span): 0.1 covers steps of +-0.05, above the demos' largest step
+    per tick (0.045 of the span, joint 5) and room to pull a noisy input back."""
 
     def __post_init__(self):
         for name in ("image_size", "num_points", "joints", "hidden", "bins", "tactile_features"):
@@ -84,6 +95,9 @@ class ModelConfig:
             raise ValueError(
                 f"tactile_encoder: expected 'cnn' or 'fc', got {self.tactile_encoder!r}"
             )
+        if self.joint_output not in ("angle", "step"):
+            raise ValueError(f"joint_output: expected 'angle' or 'step', got {self.joint_output!r}")
+        check_positive_float("step_range", self.step_range)
 
     def differences(self, base: "ModelConfig | None" = None) -> dict:
         """The fields that differ from ``base`` (default: the defaults, model D), for printing a
@@ -106,6 +120,12 @@ VARIANTS: dict[str, ModelConfig] = {
 }
 
 
+#: What this project's training recipe changes in every variant (zipdpl/train.py's default;
+#: docs/training.md measures it against the paper's form). A model's name ("D",
+#: ``zipdpl.checkpoint.checkpoint_name``) counts its differences from the variant with these.
+RECIPE_JOINT_OUTPUT = "step"
+
+
 def get_variant(name: str, **overrides) -> ModelConfig:
     """``VARIANTS[name]`` with any field overridden, e.g. ``get_variant("D", num_points=8)``."""
     if name not in VARIANTS:
@@ -125,6 +145,13 @@ class ModelOutput:
     """(B, T, M) predicted joints at t+1 in [0, 1] (SMT-decoded where SMT is on)."""
     joint_logits: torch.Tensor | None
     """(B, T, M, J) logits over SMT bins where SMT is on, else None."""
+    joint_code: torch.Tensor
+    """(B, T, M) the joint head's own value in [0, 1], what its loss compares: the joints
+    themselves (joint_output="angle"), or 0.5 + step / step_range ("step")."""
+    step_origin: torch.Tensor | None
+    """(B, T, M) the joints a_t the step starts from (joint_output="step"), else None."""
+    step_range: float | None
+    """``ModelConfig.step_range`` with joint_output="step", else None."""
     points: torch.Tensor
     """(B, T, K, 2) attention points of the encoder at t, (x, y) in image units."""
     predicted_points: torch.Tensor
@@ -216,7 +243,8 @@ class DeepPredictiveModel(nn.Module):
         b, _ = self._check_inputs(image, tactile, joints, sequence=False)
         tactile = tactile.unsqueeze(1) if tactile is not None else None
         out = self._run(image.unsqueeze(1), tactile, joints.unsqueeze(1), state, b, 1)
-        for f in ("image", "tactile", "joints", "joint_logits", "points", "predicted_points"):
+        fields_t = ("image", "tactile", "joints", "joint_logits", "joint_code", "step_origin")
+        for f in fields_t + ("points", "predicted_points"):
             v = getattr(out, f)
             setattr(out, f, None if v is None else v.squeeze(1))
         return out
@@ -231,7 +259,7 @@ class DeepPredictiveModel(nn.Module):
     def _run(self, image, tactile, joints, state, b, t) -> ModelOutput:
         x, points, features = self._encode(image, tactile, joints, b, t)
         h, state = self.lstm(x, state)  # h: (B, T, hidden), the LSTM over all T at once
-        return self._decode(h, state, points, features, b, t)
+        return self._decode(h, state, points, features, b, t, joints=joints)
 
     # ``_encode`` and ``_decode`` are the two halves of ``_run`` around the LSTM;
     # zipdpl/research/feedback.py steps the LSTM between them one tick at a time.
@@ -254,14 +282,20 @@ class DeepPredictiveModel(nn.Module):
         x = torch.cat(lstm_in, dim=-1)  # (B, T, 2K + M [+ D_p])
         return x, points, features
 
-    def _decode(self, h, state, points, features, b, t, joint_out=None) -> ModelOutput:
-        """The LSTM's output h (B, T, hidden) and final ``state`` -> the predictions for t+1.
-        ``joint_out``: the joint head's output (``_joint_head``) where it was already computed."""
+    def _decode(self, h, state, points, features, b, t, joints=None, joint_out=None):
+        """The LSTM's output h (B, T, hidden) and final ``state`` -> the predictions for t+1
+        (``ModelOutput``). ``joints``: the input joints (B, T, M), where the step starts
+        (joint_output="step"); ``joint_out``: the joint head's output (``_joint_head``) where it
+        was already computed."""
         cfg, n, k = self.cfg, b * t, self.cfg.num_points
         s = cfg.image_size
         # Heads: predicted joints (M values, or M x J logits with SMT), attention points and
         # tactile features for t+1.
-        pred_joints, joint_logits = self._joint_head(h) if joint_out is None else joint_out
+        code, joint_logits = self._joint_head(h) if joint_out is None else joint_out
+        pred_joints, origin = code, None
+        if cfg.joint_output == "step":  # not in the paper: a^_{t+1} = a_t + range x (y - 0.5)
+            origin = joints
+            pred_joints = origin + cfg.step_range * (code - 0.5)  # (B, T, M)
         predicted_points = torch.sigmoid(self.points_head(h)).reshape(b, t, k, 2)  # (B, T, K, 2)
         pred_tactile = None
         if cfg.use_tactile:
@@ -285,14 +319,18 @@ class DeepPredictiveModel(nn.Module):
             tactile=pred_tactile,
             joints=pred_joints,
             joint_logits=joint_logits,
+            joint_code=code,
+            step_origin=origin,
+            step_range=cfg.step_range if origin is not None else None,
             points=points.reshape(b, t, k, 2),
             predicted_points=predicted_points,
             state=state,
         )
 
     def _joint_head(self, h):
-        """LSTM output (B, T, hidden) -> predicted joints (B, T, M) in [0, 1] and, with SMT, the
-        logits over the bins (B, T, M, J) (else None)."""
+        """LSTM output (B, T, hidden) -> the head's value y (B, T, M) in [0, 1] (the predicted
+        joints, or the coded step with joint_output="step") and, with SMT, the logits over the
+        bins (B, T, M, J) (else None)."""
         cfg = self.cfg
         b, t = h.shape[:2]
         if cfg.use_smt:

@@ -20,11 +20,12 @@ commands." One tick of ``Policy.act``:
     policy.history[-1]["points"]   # per tick: attention points, predicted points and image, ...
 
 One step of plumbing between the model and the robot (not in the paper): ``command_offset``, the
-training set's mean of action_t - joints_{t+1}, is added to each target. For the arm it is below
-1.2 mrad (stiff position servos). For the gripper it is -3.0 mm: the demos command it shut (0 mm)
-while its fingers stop on the 3 mm puller, so the measured opening the model predicts, sent as a
-target as is, would hold the puller with no force and drop it. The offset restores the demos'
-command. ``Policy.from_checkpoint(..., use_command_offset=False)`` turns it off for the
+training set's mean of action_t - label_{t+1}, is added to each target. For the arm it is 0 when
+the labels are the commands (the recipe) and below 1.2 mrad when they are the next measured joints
+(stiff position servos). For the gripper it is -0.7 mm (scene version 2): the demos command it
+shut (0 mm) while its fingers stop on the 3 mm puller, and its label is the measured opening,
+which, sent as a target as is, would hold the puller with little force. The offset restores the
+demos' command. ``Policy.from_checkpoint(..., use_command_offset=False)`` turns it off for the
 experiment.
 
 A second one: **the warm-up**. For the first ``warmup_ticks`` ticks (default 5, 0.25 s) the robot

@@ -36,6 +36,7 @@ from zipdpl.data import demo_files
 from zipdpl.experiment import PAPER_LOAD, PAPER_SUCCESS, SETTINGS, experiment
 from zipdpl.fastmode import flag_or_pick
 from zipdpl.sim.bag_states import BAG_STATES
+from zipdpl.sim.env import SCENE_VERSION
 from zipdpl.sim.rollout import OUTCOMES
 
 BEGIN = "<!-- reproduce: begin (written by python -m zipdpl reproduce; edits here are lost) -->"
@@ -131,7 +132,14 @@ def reproduce(
             done = Path(rows_dir) / f"{m}_s{seed}.json" if rows_dir is not None else None
             if done is not None and done.exists():
                 row = json.loads(done.read_text())
-                if row.get("setting") == setting and row.get("protocol", {}) == protocol:
+                want_epochs = experiment_kw.get("epochs") or SETTINGS[setting].epochs
+                same = (
+                    row.get("setting") == setting
+                    and row.get("protocol", {}) == protocol
+                    and row.get("scene_version") == SCENE_VERSION  # not a row of another scene
+                    and row.get("epochs") == want_epochs  # nor of another recipe's length
+                )
+                if same:
                     # a committed result (e.g. in a fresh clone, where out/ is empty): kept
                     print(f"kept {done} (delete it to run model {m}, seed {seed} again)")
                     rows.append(row)

@@ -1,29 +1,33 @@
 """Training on demonstrations: next-step prediction with the combined loss and annealed alpha.
 
 Paper, Sec. IV-C ("Training"): 36 taught sequences of 10 s at 20 Hz, scaled to [0, 1]; 10,000
-epochs; batch 18; Adam. Each sequence is fed to the model whole, and the predictions for t+1 are
-compared with the data at t+1 (``zipdpl.losses.combined_loss``: g = g_i + g_p + g_a + alpha g_f,
-alpha raised per epoch by ``AlphaSchedule``).
+epochs; batch 18; Adam. The predictions for t+1 are compared with the data at t+1
+(``zipdpl.losses.combined_loss``: g = g_i + g_p + g_a + alpha g_f, alpha raised per epoch by
+``AlphaSchedule``).
 
-    python -m zipdpl train --variant D --data data/demos --epochs 300 --seed 0 --out out/train/D
+    python -m zipdpl train --variant D --data data/demos --seed 0 --out out/train/D   # the recipe
     python -m zipdpl train ... --resume              # continue an interrupted run exactly
     python -m zipdpl train ... --overwrite           # replace the run in --out
-    python -m zipdpl train ... --full                # the paper's 10,000 epochs (for a GPU)
+    python -m zipdpl train ... --full                # the paper's setting (10,000 epochs; a GPU)
     python -m zipdpl train ... --set num_points=8    # any ModelConfig field
+
+The defaults are this project's recipe, each departure from the paper a setting (docs/training.md
+measures them): the joints predicted as a step from the present ones (``joint_output="step"``),
+the expert's commands as labels (``labels="commands"``), 150 epochs of 100-tick windows drawn
+within each demo's motion, lr 3e-3. It trains model D on the 36 demos in under 15 minutes at one
+thread on this project's 2-core CPU, and the shipped D it made opens 71 of 90 bags
+(docs/results.md). ``--full`` sets the paper's: 10,000 epochs of whole sequences at lr 1e-3, the
+alpha ramp over the first 1,000, the printed g_a, the next joints as labels, the angle output.
 
 The run folder holds ``checkpoint.pt`` (the latest, every ``--checkpoint-every`` epochs; what
 ``--resume`` and the policy load), ``log.jsonl`` (one line per epoch: every loss term, alpha, the
 validation terms, and on validation epochs the held-out demos' teacher-forced next-step error of
-the arm joints in mrad, ``val_next_step_mrad``, beside copying the present joints,
-``val_copy_mrad``) and ``loss.png``. The command refuses to start a fresh run in a folder that
-holds a checkpoint or a log: ``--resume`` continues it, ``--overwrite`` replaces it. A run
+the arm joints in mrad against their labels, ``val_next_step_mrad``, beside copying the present
+joints, ``val_copy_mrad``) and ``loss.png``. The command refuses to start a fresh run in a folder
+that holds a checkpoint or a log: ``--resume`` continues it, ``--overwrite`` replaces it. A run
 resumed before its first checkpoint starts from epoch 0, and says so.
 
-From Python: ``train(TrainConfig(variant="D", data="data/demos", epochs=300, out="out/train/D"))``.
-The default of 300 epochs is what this project's 2-core CPU does in well under an hour (25-36
-minutes for model D on the 36 demos). It is far too few for a good policy: docs/results.md gives
-what it reaches. ``--full`` sets the paper's 10,000, with the alpha ramp over the first 1,000 and
-the printed g_a (for a GPU).
+From Python: ``train(TrainConfig(variant="D", data="data/demos", out="out/train/D"))``.
 
 Plumbing worth knowing: every random draw (initial weights, batch order, input noise) comes from
 ``seed``; checkpoints hold the random generators' states too, so a resumed run ends with the same
@@ -55,15 +59,15 @@ from zipdpl.checkpoint import (
     save_checkpoint,
 )
 from zipdpl.checks import check_int, check_number
-from zipdpl.data import DemoDataset, add_noise, find_demos, split_demos
+from zipdpl.data import LABELS, DemoDataset, add_noise, find_demos, split_demos
 from zipdpl.fastmode import say
 from zipdpl.losses import AlphaSchedule, combined_loss
-from zipdpl.model import DeepPredictiveModel, ModelConfig, get_variant
+from zipdpl.model import RECIPE_JOINT_OUTPUT, DeepPredictiveModel, ModelConfig, get_variant
 from zipdpl.perf import flush_denormals, keep_freed_memory
 
 LOG = "log.jsonl"
 PAPER_EPOCHS = 10_000
-DEFAULT_EPOCHS = 300
+DEFAULT_EPOCHS = 150
 
 
 @dataclass
@@ -82,8 +86,9 @@ class TrainConfig:
     """Passes over the training set (the paper: 10,000; ``full=True``)."""
     batch_size: int = 18
     """Sequences per batch (the paper: 18)."""
-    lr: float = 1e-3
-    """Adam's learning rate (Adam's default, which the paper's setup uses)."""
+    lr: float = 3e-3
+    """Adam's learning rate (the paper's setup: Adam's default 1e-3; the recipe's windows give
+    eight times the updates of smaller batches of time, and take 3e-3: docs/training.md)."""
     betas: tuple = (0.9, 0.999)
     """Adam's betas."""
     seed: int = 0
@@ -102,12 +107,21 @@ class TrainConfig:
     settled: after 12 epochs (24 updates) model D still predicts every joint's mean, 0.1-0.35 rad
     off, where "per_joint" has started to follow them (docs/results.md). The paper's 10,000 epochs
     leave time for that; a CPU run of a few hundred does not. ``--full`` uses "paper"."""
-    window: int | None = None
+    window: int | None = 100
     """Train on windows of this many ticks instead of whole sequences (None: whole sequences, as
-    the paper). Each epoch cuts T // window windows from every demo, the first at tick 0 (where
-    a trial starts), the others at random ticks, and shuffles them; each window starts from a
-    zero LSTM state. The same compute then makes T // window times more updates, from batches
-    mixed over demos and times (docs/training.md)."""
+    the paper; the recipe: 100). Each epoch cuts T // window windows from every demo, the first at
+    tick 0 (where a trial starts), the others at random ticks of the demo's motion (not in the
+    frames it holds after an early success, which teach only to stand still: docs/training.md),
+    and shuffles them; each window starts from a zero LSTM state. The same compute then makes
+    T // window times more updates, from batches mixed over demos and times."""
+    labels: str = "commands"
+    """What the joint predictions learn: "commands", the arm targets the expert sent at t (the
+    robot is driven by commands, and its servos move a little less per tick than commanded), or
+    "next_joints", the joints measured at t + 1 (the paper). ``zipdpl.data.demo_labels``."""
+    joint_output: str = RECIPE_JOINT_OUTPUT
+    """``ModelConfig.joint_output`` for every variant: "step", the step from the present joints
+    (this project's recipe), or "angle", the joints at t+1 themselves (the paper). An entry in
+    ``overrides`` wins. docs/training.md gives both measured."""
     feedback: float = 0.0
     """Share of the model's own joint prediction in its joint input during training, from the
     second tick on: joints_in_t = (1 - feedback) joints_t + feedback x prediction_t. 0: teacher
@@ -129,11 +143,14 @@ class TrainConfig:
     """CPU threads for torch (None: torch's default, all cores)."""
 
     def model_config(self) -> ModelConfig:
-        return get_variant(self.variant, **self.overrides)
+        return get_variant(self.variant, **{"joint_output": self.joint_output, **self.overrides})
 
     def name(self) -> str:
         """The model trained: "D", or "D+num_points=8" for a changed variant."""
-        return self.variant + "".join(f"+{k}={v}" for k, v in sorted(self.overrides.items()))
+        diff = dict(self.overrides)
+        if self.joint_output != RECIPE_JOINT_OUTPUT:
+            diff.setdefault("joint_output", self.joint_output)
+        return self.variant + "".join(f"+{k}={v}" for k, v in sorted(diff.items()))
 
     def joints_weight(self) -> float:
         """The weight of g_a in g (see ``joint_loss``); 1 without SMT (MSE of the joints)."""
@@ -167,6 +184,8 @@ def _check_config(tc: TrainConfig):
         check_int(name, getattr(tc, name))
     for name in ("image_noise", "joints_noise"):
         check_number(name, getattr(tc, name), 0, 1)
+    if tc.labels not in LABELS:
+        raise ValueError(f"labels: expected one of {LABELS}, got {tc.labels!r}")
     if tc.joint_loss not in ("per_joint", "paper"):
         raise ValueError(f"joint_loss: expected 'per_joint' or 'paper', got {tc.joint_loss!r}")
     check_int("window", tc.window, 2, none=True, what="ticks")
@@ -193,6 +212,20 @@ def _step(lt, opt, epoch, ckpt_path, bar):
     opt.zero_grad(set_to_none=True)
     lt.total.backward()
     opt.step()
+
+
+def window_starts(dataset: DemoDataset, window: int, gen: torch.Generator):
+    """One epoch's windows (``TrainConfig.window``), shuffled: (items, starts), each (N x T //
+    window,). T // window windows per demo: the first at tick 0, the others at random starts
+    within the demo's motion (``DemoDataset.motion_ticks``: a window ends at its last real frame
+    at the latest, or at tick ``window`` where the motion is shorter than a window)."""
+    per = dataset.length // window
+    items = torch.arange(len(dataset)).repeat_interleave(per)
+    room = torch.tensor([max(m, window) - window + 1 for m in dataset.motion_ticks])[items]
+    starts = (torch.rand(items.shape, generator=gen) * room).long().clamp_(max=room - 1)
+    starts[::per] = 0
+    order = torch.randperm(len(items), generator=gen)
+    return items[order], starts[order]
 
 
 def batch_loss(
@@ -240,12 +273,12 @@ def train(tc: TrainConfig, resume: bool = False, progress_bar: bool = True, on_e
 
     files = find_demos(tc.data)
     train_files, val_files = split_demos(files, tc.val_demos, tc.seed)
-    train_set = DemoDataset(train_files)
+    train_set = DemoDataset(train_files, labels=tc.labels)
     if tc.window is not None and tc.window > train_set.length:
         raise ValueError(
             f"window: {tc.window} ticks is longer than the demos ({train_set.length} ticks)"
         )
-    val_set = DemoDataset(val_files, bounds=train_set.bounds) if val_files else None
+    val_set = DemoDataset(val_files, train_set.bounds, tc.labels) if val_files else None
 
     torch.manual_seed(tc.seed)  # the initial weights
     model = DeepPredictiveModel(cfg).to(device)
@@ -347,13 +380,8 @@ def train(tc: TrainConfig, resume: bool = False, progress_bar: bool = True, on_e
         sums: dict[str, float] = {}
         if tc.window is None:  # the paper: batches of whole sequences
             items, starts = torch.randperm(n, generator=gen), None
-        else:  # T // window windows per demo: the first at tick 0, the others anywhere
-            per = train_set.length // tc.window
-            items = torch.arange(n).repeat_interleave(per)
-            starts = torch.randint(0, train_set.length - tc.window + 1, items.shape, generator=gen)
-            starts[::per] = 0
-            order = torch.randperm(len(items), generator=gen)
-            items, starts = items[order], starts[order]
+        else:
+            items, starts = window_starts(train_set, tc.window, gen)
         m = len(items)
         for i in range(0, m, tc.batch_size):
             idx = items[i : i + tc.batch_size]
@@ -421,14 +449,15 @@ def evaluate_loss(
 @torch.no_grad()
 def next_step_joint_error(model, dataset: DemoDataset) -> dict:
     """Teacher-forced next-step joint error in rad (m for the gripper): the mean over demos and
-    ticks of |decoded prediction for t+1 - joints at t+1| per joint, and the same for "copying"
-    the joints at t (the error of predicting no motion), the bar a useful model must beat."""
+    ticks of |decoded prediction for t+1 - its label| per joint (the label: the joints at t+1,
+    or the commands where the dataset's ``labels`` say so), and the same for "copying" the
+    joints at t (the error of predicting no motion), the bar a useful model must beat."""
     model.eval()
     b = dataset.batch(range(len(dataset)))
     tac = b["tactile"] if model.cfg.use_tactile else None
     o = model(b["image"], tac, b["joints"])
     span = dataset.bounds.joints_hi - dataset.bounds.joints_lo  # [0, 1] -> rad, m
-    target = b["joints"][:, 1:] * span
+    target = b.get("joints_target", b["joints"])[:, 1:] * span
     pred = (o.joints[:, :-1] * span - target).abs().mean(dim=(0, 1))  # (8,)
     copy = (b["joints"][:, :-1] * span - target).abs().mean(dim=(0, 1))
     return {"model": pred.tolist(), "copy": copy.tolist()}
@@ -531,9 +560,18 @@ def _parse_value(s: str):
     return s
 
 
-FULL = {"epochs": PAPER_EPOCHS, "alpha_end_epoch": 1000, "joint_loss": "paper"}
-"""What ``--full`` sets: the paper's 10,000 epochs, alpha's ramp over the first 1,000, g_a as
-printed. A flag typed beside it wins."""
+FULL = {
+    "epochs": PAPER_EPOCHS,
+    "alpha_end_epoch": 1000,
+    "joint_loss": "paper",
+    "lr": 1e-3,
+    "window": None,
+    "labels": "next_joints",
+    "joint_output": "angle",
+}
+"""What ``--full`` sets: the paper's setting. 10,000 epochs of whole sequences at Adam's lr 1e-3,
+alpha's ramp over the first 1,000, g_a as printed, the next joints as labels and the joints at
+t+1 as the model's output. A flag typed beside it wins."""
 FAST_EPOCHS = 2  # epochs in the fast mode (ZIPDPL_FAST=1) unless --epochs is typed
 
 
@@ -553,8 +591,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--full",
         action="store_true",
-        help=f"the paper's setting: {PAPER_EPOCHS} epochs, alpha's ramp over the first 1000, "
-        "--joint-loss paper (for a GPU); flags typed beside it win",
+        help=f"the paper's setting: {PAPER_EPOCHS} epochs of whole sequences at lr 1e-3, alpha's "
+        "ramp over the first 1000, --joint-loss paper, --labels next_joints, --joint-output "
+        "angle (for a GPU); flags typed beside it win",
     )
     p.add_argument(
         "--set",

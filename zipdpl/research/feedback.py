@@ -44,19 +44,24 @@ def forward_with_feedback(
         return model(image, tactile, joints, state)
     x, points, features = model._encode(image, tactile, joints, b, t)  # x: (B, T, n_in)
     m0, m = 2 * model.cfg.num_points, model.cfg.joints  # the joints sit at x[..., m0 : m0 + m]
-    hs, outs = [], []
+    hs, outs, inputs, prediction = [], [], [], None
     for i in range(t):
-        xi = x[:, i : i + 1]  # (B, 1, n_in)
+        xi, ji = x[:, i : i + 1], joints[:, i : i + 1]  # (B, 1, n_in), (B, 1, M)
         if i > 0:  # the method: (1 - F) x the data + F x the prediction made at i - 1
-            mixed = (1 - feedback) * joints[:, i : i + 1] + feedback * outs[-1][0]  # (B, 1, M)
-            xi = torch.cat([xi[..., :m0], mixed, xi[..., m0 + m :]], dim=-1)  # (B, 1, n_in)
+            ji = (1 - feedback) * ji + feedback * prediction  # (B, 1, M)
+            xi = torch.cat([xi[..., :m0], ji, xi[..., m0 + m :]], dim=-1)  # (B, 1, n_in)
         hi, state = model.lstm(xi, state)  # (B, 1, hidden)
         hs.append(hi)
+        inputs.append(ji)
         outs.append(model._joint_head(hi))  # (B, 1, M), (B, 1, M, J) or None
+        prediction = outs[-1][0]  # the joints for i + 1 (joint_output="angle"), or the step's code
+        if model.cfg.joint_output == "step":
+            prediction = ji + model.cfg.step_range * (prediction - 0.5)
     h = torch.cat(hs, dim=1)  # (B, T, hidden)
     logits = None if outs[0][1] is None else torch.cat([o[1] for o in outs], dim=1)  # (B,T,M,J)
     joint_out = (torch.cat([o[0] for o in outs], dim=1), logits)  # (B, T, M), ...
-    return model._decode(h, state, points, features, b, t, joint_out)
+    fed = torch.cat(inputs, dim=1)  # (B, T, M): the joint inputs the LSTM took (steps start there)
+    return model._decode(h, state, points, features, b, t, joints=fed, joint_out=joint_out)
 
 
 @torch.no_grad()
