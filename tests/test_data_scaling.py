@@ -199,3 +199,23 @@ def test_own_joint_labels_replace_the_next_joints_as_targets(demos, tmp_path):
         nexts = combined_loss(out, b["image"], b["tactile"], b["joints"], 0.1, model.smt)
     assert got == pytest.approx(float(labels.joints), rel=1e-6)
     assert got != pytest.approx(float(nexts.joints), rel=1e-5)  # (an untrained model: close)
+
+
+def test_commands_as_labels(demos):
+    """labels="commands": the label of the prediction made at t is the arm's command of tick t
+    (the gripper keeps its measured opening), so the command offset is 0 on the arm and the
+    gripper's squeeze as before; both by hand from the files."""
+    files = find_demos(demos)
+    ds = DemoDataset(files, labels="commands")
+    raw = [load_demo(f) for f in files]
+    want = np.stack([np.concatenate([d["joints"][:1], d["action"][:-1]]) for d in raw])
+    want[..., 7] = np.stack([d["joints"][:, 7] for d in raw])  # the gripper: measured
+    lo, hi = ds.bounds.joints_lo.numpy(), ds.bounds.joints_hi.numpy()
+    got = ds.batch(range(len(files)))["joints_target"].numpy() * (hi - lo) + lo
+    np.testing.assert_allclose(got, np.clip(want, lo, hi), atol=2e-6)
+    off = ds.command_offset.numpy()
+    assert np.all(off[:7] == 0.0)
+    squeeze = np.concatenate([d["action"][:-1, 7] - d["joints"][1:, 7] for d in raw]).mean()
+    assert off[7] == pytest.approx(squeeze, rel=1e-5)
+    with pytest.raises(ValueError, match="labels: expected one of"):
+        DemoDataset(files, labels="actions")

@@ -60,9 +60,8 @@ def _stepwise_forward(model, image, tactile, joints):
         vals = [getattr(o, name) for o in outs]
         return None if vals[0] is None else torch.stack(vals, dim=1)
 
-    names = ("image", "tactile", "joints", "joint_logits", "joint_code", "step_origin")
-    names += ("points", "predicted_points")
-    return ModelOutput(**{n: stack(n) for n in names}, step_range=outs[0].step_range, state=state)
+    stacked = {n: stack(n) for n in ModelOutput.PER_TICK}
+    return ModelOutput(**stacked, step_range=outs[0].step_range, state=state)
 
 
 def time_epoch(variant="D", sequences=36, steps=200, batch=18, stepwise=False, seed=0):

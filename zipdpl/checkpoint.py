@@ -195,19 +195,11 @@ def model_from_checkpoint(ckpt: dict, path="checkpoint") -> tuple[DeepPredictive
 
 
 def checkpoint_name(ckpt: dict) -> str:
-    """The model a checkpoint holds: "D", or "D+num_points=8" for a changed variant. The
-    differences count from the variant as the training recipe builds it (its joint output,
-    ``zipdpl.model.RECIPE_JOINT_OUTPUT``): the paper's own form is "D+joint_output=angle"."""
-    from zipdpl.model import RECIPE_JOINT_OUTPUT, VARIANTS
+    """The model a checkpoint holds: "D", or "D+num_points=8" for a changed variant
+    (``zipdpl.model.model_name``: the paper's own form is "D+joint_output=angle")."""
+    from zipdpl.model import model_name
 
-    variant = ckpt["variant"]
-    cfg = config_from_dict(ckpt["config"])
-    diff = {}
-    if variant in VARIANTS:
-        diff = cfg.differences(
-            dataclasses.replace(VARIANTS[variant], joint_output=RECIPE_JOINT_OUTPUT)
-        )
-    return variant + "".join(f"+{k}={v}" for k, v in sorted(diff.items()))
+    return model_name(ckpt["variant"], config_from_dict(ckpt["config"]))
 
 
 def as_checkpoint(source) -> tuple[dict, str]:

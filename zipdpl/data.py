@@ -379,7 +379,6 @@ class DemoDataset(torch.utils.data.Dataset):
     def __init__(self, files, bounds: Bounds | None = None, labels: str = "next_joints"):
         if labels not in LABELS:
             raise ValueError(f"labels: expected one of {LABELS}, got {labels!r}")
-        self.labels = labels
         self.files = [Path(f) for f in files]
         if not self.files:
             raise ValueError("DemoDataset: no demo files given")

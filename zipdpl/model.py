@@ -126,6 +126,17 @@ VARIANTS: dict[str, ModelConfig] = {
 RECIPE_JOINT_OUTPUT = "step"
 
 
+def model_name(variant: str, cfg: ModelConfig) -> str:
+    """ "D", or "D+num_points=8": a variant's name and the fields ``cfg`` changes in it, counted
+    from the variant as the training recipe builds it (``RECIPE_JOINT_OUTPUT``), so the paper's
+    own form is "D+joint_output=angle". Checkpoints (``zipdpl.checkpoint.checkpoint_name``) and
+    training runs (``TrainConfig.name``) are named by it."""
+    if variant not in VARIANTS:
+        return variant
+    diff = cfg.differences(replace(VARIANTS[variant], joint_output=RECIPE_JOINT_OUTPUT))
+    return variant + "".join(f"+{k}={v}" for k, v in sorted(diff.items()))
+
+
 def get_variant(name: str, **overrides) -> ModelConfig:
     """``VARIANTS[name]`` with any field overridden, e.g. ``get_variant("D", num_points=8)``."""
     if name not in VARIANTS:
@@ -158,6 +169,12 @@ class ModelOutput:
     """(B, T, K, 2) predicted attention points for t+1."""
     state: tuple
     """The LSTM state (h, c), each (1, B, hidden), after the last step."""
+
+    #: the fields with a time axis (``step`` drops it; zipdpl/bench.py stacks steps along it)
+    PER_TICK = (
+        "image", "tactile", "joints", "joint_logits", "joint_code", "step_origin", "points",
+        "predicted_points",
+    )  # fmt: skip
 
 
 class DeepPredictiveModel(nn.Module):
@@ -243,8 +260,7 @@ class DeepPredictiveModel(nn.Module):
         b, _ = self._check_inputs(image, tactile, joints, sequence=False)
         tactile = tactile.unsqueeze(1) if tactile is not None else None
         out = self._run(image.unsqueeze(1), tactile, joints.unsqueeze(1), state, b, 1)
-        fields_t = ("image", "tactile", "joints", "joint_logits", "joint_code", "step_origin")
-        for f in fields_t + ("points", "predicted_points"):
+        for f in ModelOutput.PER_TICK:
             v = getattr(out, f)
             setattr(out, f, None if v is None else v.squeeze(1))
         return out

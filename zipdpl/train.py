@@ -62,7 +62,13 @@ from zipdpl.checks import check_int, check_number
 from zipdpl.data import LABELS, DemoDataset, add_noise, find_demos, split_demos
 from zipdpl.fastmode import say
 from zipdpl.losses import AlphaSchedule, combined_loss
-from zipdpl.model import RECIPE_JOINT_OUTPUT, DeepPredictiveModel, ModelConfig, get_variant
+from zipdpl.model import (
+    RECIPE_JOINT_OUTPUT,
+    DeepPredictiveModel,
+    ModelConfig,
+    get_variant,
+    model_name,
+)
 from zipdpl.perf import flush_denormals, keep_freed_memory
 
 LOG = "log.jsonl"
@@ -147,10 +153,7 @@ class TrainConfig:
 
     def name(self) -> str:
         """The model trained: "D", or "D+num_points=8" for a changed variant."""
-        diff = dict(self.overrides)
-        if self.joint_output != RECIPE_JOINT_OUTPUT:
-            diff.setdefault("joint_output", self.joint_output)
-        return self.variant + "".join(f"+{k}={v}" for k, v in sorted(diff.items()))
+        return model_name(self.variant, self.model_config())
 
     def joints_weight(self) -> float:
         """The weight of g_a in g (see ``joint_loss``); 1 without SMT (MSE of the joints)."""
