@@ -81,7 +81,36 @@ def test_the_command_prints_and_writes_and_refuses_demo_seeds(ckpt, tmp_path, ca
     assert main([*args, "--json", str(out)]) == 0
     text = capsys.readouterr().out
     assert "| (ii) | model |" in text and "| (ii) | stand still |" in text
+    assert "pace of the model's steps along the expert's" in text and "(ii) " in text
     assert json.loads(out.read_text())["states"]["ii"]["model"]["error"]["mean"] > 0
     with pytest.raises(SystemExit):
         main([*args, "--seed", "0"])  # the demos' seeds
     assert "overlap the checkpoint's demonstration seeds" in capsys.readouterr().err
+
+
+def test_pace_is_the_models_summed_step_along_the_experts_per_second():
+    """A model whose every step is k times the expert's, plus noise orthogonal within each
+    second, has pace k; each second counts once, however fast the expert moves in it."""
+    from zipdpl.fit import PACE_TICKS
+
+    rng = np.random.default_rng(1)
+    assert PACE_TICKS == 20
+
+    def trial(steps, ks):  # (T, 7) expert steps (command - q_t); the model's pace per second
+        m = steps * np.repeat(ks, PACE_TICKS)[: len(steps), None]
+        for i in range(0, len(steps), PACE_TICKS):
+            side = rng.normal(0, 1e-3, (min(PACE_TICKS, len(steps) - i), 7))
+            e = steps[i : i + PACE_TICKS].sum(0)
+            side -= (side.sum(0) @ e / (e @ e)) * e / len(side)  # summed: orthogonal to e
+            m[i : i + PACE_TICKS] += side
+        return {"stand_still": -steps, "model": m - steps, "constant_velocity": steps}
+
+    fast = rng.normal(0.03, 0.01, (20, 7))  # a second of turning, 15 times faster
+    slow = rng.normal(0.002, 0.001, (30, 7))  # 1.5 s of pulling: the last half second counts
+    steps = np.concatenate([fast, slow])
+    got = summarise([trial(steps, [0.8, 1.0, 0.6])], skip=0)["model"]["pace"]
+    assert got == pytest.approx(0.8, abs=1e-4)  # (0.8 + 1.0 + 0.6) / 3
+    got = summarise([trial(steps[:45], [0.8, 1.0, 0.6])], skip=0)["model"]["pace"]
+    assert got == pytest.approx(0.9, abs=1e-4)  # a last 5 ticks (< 0.5 s) are left out
+    two = [trial(slow[:20], [0.7]), trial(slow[10:], [0.9])]
+    assert summarise(two, skip=0)["model"]["pace"] == pytest.approx(0.8, abs=1e-4)

@@ -2,6 +2,7 @@
 stops the run with the last good checkpoint kept, checkpoints load safely or fail clearly."""
 
 import pickle
+from dataclasses import replace as dataclasses_replace
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +34,21 @@ def smt_floor(tc) -> float:
     p = np.exp(logits - logits.max(-1, keepdims=True))
     p /= p.sum(-1, keepdims=True)
     return float(-(p * np.log(np.maximum(p, 1e-300))).sum(-1).mean() / cfg.bins)
+
+
+def assert_resume_is_exact(whole: Path, tc, at: int):
+    """Run ``tc`` killed after epoch ``at``, resume it: its weights equal the unbroken run's
+    (checkpoint ``whole``) bit for bit."""
+
+    def kill(epoch, model, row):
+        if epoch == at:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(tc, progress_bar=False, on_epoch=kill)
+    _, resumed = train(tc, resume=True, progress_bar=False)
+    w1, w2 = load_checkpoint(whole)["model"], load_checkpoint(resumed)["model"]
+    assert all(torch.equal(w1[k], w2[k]) for k in w1)
 
 
 @pytest.mark.parametrize("joint_output", ["step", "angle"])
@@ -302,24 +318,18 @@ def test_windowed_training_makes_more_updates_and_resumes_exactly(demos, tmp_pat
 
     monkeypatch.setattr(train_mod.DemoDataset, "batch", spy)
     whole = tiny_checkpoint(demos, tmp_path / "whole", epochs=3, window=5)
-    monkeypatch.undo()
     assert len(seen) == 3 * 24
+    tiny_checkpoint(demos, tmp_path / "to_end", epochs=3, window=5, window_to_end=True)
+    monkeypatch.undo()
     for e in range(3):
         epoch = seen[24 * e : 24 * (e + 1)]
+        to_end = seen[24 * (3 + e) : 24 * (4 + e)]
         for d in range(6):
             starts = [s for i, s in epoch if i == d]
             assert len(starts) == 4 and 0 in starts and all(0 <= s <= 15 for s in starts)
+            assert {0, 15} <= {s for i, s in to_end if i == d}  # 15: ends at the last tick
 
-    def kill_at_1(epoch, model, row):
-        if epoch == 1:
-            raise KeyboardInterrupt
-
-    tc = tiny_config(demos, tmp_path / "broken", epochs=3, window=5)
-    with pytest.raises(KeyboardInterrupt):
-        train(tc, progress_bar=False, on_epoch=kill_at_1)
-    _, resumed = train(tc, resume=True, progress_bar=False)
-    w1, w2 = load_checkpoint(whole)["model"], load_checkpoint(resumed)["model"]
-    assert all(torch.equal(w1[k], w2[k]) for k in w1)
+    assert_resume_is_exact(whole, tiny_config(demos, tmp_path / "broken", epochs=3, window=5), 1)
     with pytest.raises(ValueError, match="window: 50 ticks is longer"):
         train(tiny_config(demos, tmp_path / "long", window=50), progress_bar=False)
     with pytest.raises(ValueError, match="window: expected"):
@@ -377,4 +387,86 @@ def test_windows_stay_in_the_demos_motion(demos, tmp_path):
             s = starts[items == i]
             assert 0 in s.tolist() and int(s.max()) <= ds.motion_ticks[i] - 5
         seen += starts[items == 0].tolist()
+        # window_to_end: in every epoch one window per demo ends at the motion's last tick
+        items_e, starts_e = window_starts(ds, 5, torch.Generator().manual_seed(epoch), True)
+        assert torch.equal(items_e, items)
+        for i in range(len(files)):
+            s_e = starts_e[items_e == i].tolist()
+            assert 0 in s_e and ds.motion_ticks[i] - 5 in s_e and max(s_e) <= ds.motion_ticks[i] - 5
     assert set(seen) == set(range(8))  # every start 0 .. 12 - 5 is drawn
+
+
+@pytest.mark.parametrize("variant", ["D", "B"])
+def test_burn_in_starts_each_window_from_the_trials_lstm_state(demos, tmp_path, variant):
+    """burn_in: a window starting at tick s starts from the LSTM state that the closed loop's
+    ``model.step`` reaches after ticks 0 .. s-1 of the demo (zeros at s = 0); training with it
+    resumes exactly, and it is refused without windows."""
+    from zipdpl.data import DemoDataset, find_demos
+    from zipdpl.model import DeepPredictiveModel
+    from zipdpl.train import burn_in_state
+
+    tc = tiny_config(demos, tmp_path / "run", variant)
+    torch.manual_seed(0)
+    model = DeepPredictiveModel(tc.model_config()).eval()
+    ds = DemoDataset(find_demos(demos), labels=tc.labels)
+    idx, starts = torch.tensor([4, 1, 2]), torch.tensor([7, 0, 1])
+    h, c = burn_in_state(model, ds, idx, starts, (0.0, 0.0), torch.Generator(), "cpu")
+    assert h.shape == c.shape == (1, 3, model.cfg.hidden)
+    assert not h[:, 1].any() and not c[:, 1].any()
+    with torch.no_grad():
+        for j in (0, 2):  # the closed loop: one tick at a time from a zero state
+            seq, state = ds.batch([int(idx[j])]), None
+            for t in range(int(starts[j])):
+                tac = seq["tactile"][:, t] if model.cfg.use_tactile else None
+                state = model.step(seq["image"][:, t], tac, seq["joints"][:, t], state).state
+            torch.testing.assert_close(h[:, j], state[0][:, 0], rtol=1e-5, atol=1e-6)
+            torch.testing.assert_close(c[:, j], state[1][:, 0], rtol=1e-5, atol=1e-6)
+
+    kw = dict(epochs=3, window=5, burn_in=True)
+    whole = tiny_checkpoint(demos, tmp_path / "whole", variant, **kw)
+    plain = tiny_checkpoint(demos, tmp_path / "plain", variant, epochs=3, window=5)
+
+    assert_resume_is_exact(whole, tiny_config(demos, tmp_path / "broken", variant, **kw), 1)
+    w0, w1 = load_checkpoint(plain)["model"], load_checkpoint(whole)["model"]
+    assert not all(torch.equal(w0[k], w1[k]) for k in w1)  # the states did change the training
+    with pytest.raises(ValueError, match="burn_in: needs windows"):
+        train(tiny_config(demos, tmp_path / "nowin", burn_in=True), progress_bar=False)
+
+
+def test_cosine_lr_per_epoch_and_exact_resume(demos, tmp_path, monkeypatch):
+    """lr_schedule="cosine": epoch e of E runs at lr (1 + cos(pi e / E)) / 2, counted in epochs
+    (not batches: 2 batches per epoch here), seen by Adam's steps; a resumed run is exact."""
+    seen = []
+    real = torch.optim.Adam.step
+
+    def spy(self, *a, **k):
+        seen.append(self.param_groups[0]["lr"])
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(torch.optim.Adam, "step", spy)
+    kw = dict(epochs=4, lr=2e-3, lr_schedule="cosine")
+    whole = tiny_checkpoint(demos, tmp_path / "whole", **kw)
+    monkeypatch.undo()
+    by_hand = [1e-3 * (1 + np.cos(np.pi * e / 4)) for e in range(4)]  # 2e-3 x (1 + cos) / 2
+    np.testing.assert_allclose(seen, np.repeat(by_hand, 2), rtol=1e-12)
+    rows = read_log(whole.parent / "log.jsonl")
+    np.testing.assert_allclose([r["lr"] for r in rows], by_hand, rtol=1e-12)
+
+    assert_resume_is_exact(whole, tiny_config(demos, tmp_path / "broken", **kw), 2)
+    with pytest.raises(ValueError, match="lr_schedule: expected"):
+        train(tiny_config(demos, tmp_path / "bad", lr_schedule="step"), progress_bar=False)
+
+
+def test_a_run_saved_before_a_setting_existed_is_taken_for_what_it_did(demos, tmp_path):
+    """A checkpoint without ``window_to_end`` (saved before the setting existed) was trained
+    with all windows but the first at random: resuming it with the recipe's window_to_end=True
+    is refused, with False it goes on."""
+    tc = tiny_config(demos, tmp_path / "old", epochs=1, window=5, window_to_end=False)
+    _, path = train(tc, progress_bar=False)
+    ckpt = load_checkpoint(path)
+    del ckpt["train_config"]["window_to_end"]
+    save_checkpoint(path, ckpt)
+    with pytest.raises(ValueError, match="changed settings .*window_to_end"):
+        train(tiny_config(demos, tmp_path / "old", epochs=2, window=5), resume=True)
+    train(dataclasses_replace(tc, epochs=2), resume=True, progress_bar=False)
+    assert load_checkpoint(path)["epoch"] == 2

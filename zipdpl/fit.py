@@ -11,16 +11,20 @@ the expert's command of that tick is the reference. Two baselines propose from t
 *stand still* (the present joints, q_t) and *constant velocity* (q_t + (q_t - q_{t-1})). A model
 that errs more than standing still has not learnt the motion, only roughly where the arm is.
 
-Per bag state and arm joint, in mrad, over the ticks from ``skip`` on (the warm-up's ticks, whose
-predictions from a zero LSTM state the robot never executes, are left out):
+Per bag state and arm joint, in mrad, over the ticks from ``skip`` on (default: the policy's
+warm-up, 0 ticks; a policy with a warm-up never executes its first predictions, from a zero LSTM
+state, and ``--skip`` leaves them out):
 - ``error``: the mean |error| over all ticks of all trials;
 - ``bias``: the mean over trials of |the trial's mean signed error|: what lasts a whole trial;
 - ``spread``: the mean over trials of the standard deviation of the error within the trial: the
   tick-to-tick part. (error^2 ~ bias^2 + spread^2 per trial.)
-
-The seeds default to the selection seeds (2000-...), never the demos' (0-35) nor the evaluation's
-(1000-1029). ``fit`` returns a dict: per state and "all", for "model", "stand_still" and
-"constant_velocity", the per-joint lists and their means.
+- ``pace`` (the model's only): how far its steps go along the expert's, 1 at the demonstrations'
+  pace. Per second of a trial (20 ticks), the model's steps (proposal - q_t) summed, projected on
+  the sum of the expert's steps (command - q_t): (sum_m . sum_e) / |sum_e|^2; the mean over the
+  seconds of all trials (each second counts as the clock does: summed over a whole trial, the
+  fast turning of state (ii)'s first 2 s would outweigh the pull). A model that errs little may
+  still be slow: at 0.9 the arm runs a tenth behind the demonstrations and a state-(ii) trial,
+  whose demos take 8.6 of its 10 s, times out.
 """
 
 import argparse
@@ -35,6 +39,7 @@ from zipdpl.sim.bag_states import BAG_STATES
 DEFAULT_SEED = 2000  # the selection seeds
 DEFAULT_TRIALS = 5  # per bag state
 PREDICTORS = ("model", "stand_still", "constant_velocity")
+PACE_TICKS = 20  # one second at 20 Hz: the part of a trial over which ``pace`` sums the steps
 
 
 def trial_errors(env, policy, seed: int, bag_state: str) -> dict:
@@ -82,6 +87,15 @@ def summarise(trials: list[dict], skip: int) -> dict:
             name: {"joints": (1000 * v).round(3).tolist(), "mean": round(float(1000 * v.mean()), 3)}
             for name, v in stats.items()
         }
+    # the steps from q_t: the expert's is -(stand still's error), the model's its error minus that
+    paces = []
+    for t in trials:
+        expert = -t["stand_still"][skip:]  # (T, 7)
+        model = t["model"][skip:] - t["stand_still"][skip:]
+        for i in range(0, len(expert) - PACE_TICKS // 2 + 1, PACE_TICKS):  # a last part >= 0.5 s
+            e, m = expert[i : i + PACE_TICKS].sum(0), model[i : i + PACE_TICKS].sum(0)
+            paces.append(float(m @ e / max(float(e @ e), 1e-18)))
+    out["model"]["pace"] = round(float(np.mean(paces)), 4)
     return out
 
 
@@ -135,8 +149,8 @@ def fit(
 
 
 def format_fit(res: dict) -> str:
-    """The fit as Markdown: per state, the mean |error| per joint of each predictor, then bias and
-    spread of the model."""
+    """The fit as Markdown: per state, the mean |error| per joint of each predictor, its bias and
+    spread, and the model's pace."""
     lines = [
         f"Teacher-forced command error of {res['checkpoint']} (epoch {res['epoch']}) on the "
         f"expert's trials, seeds {res['seeds'][0]}-{res['seeds'][1]} per state, from tick "
@@ -156,8 +170,13 @@ def format_fit(res: dict) -> str:
                 f"{b['error']['mean']:.1f} | {b['bias']['mean']:.1f} | {b['spread']['mean']:.1f} |"
             )
     m, s = res["states"]["all"]["model"], res["states"]["all"]["stand_still"]
+    paces = ", ".join(
+        f"{st if st == 'all' else f'({st})'} {b['model']['pace']:.2f}"
+        for st, b in res["states"].items()
+    )
     lines += [
         "",
+        f"pace of the model's steps along the expert's (1: the demonstrations'): {paces}",
         f"model / stand still, all states: {m['error']['mean'] / s['error']['mean']:.2f} "
         "(below 0.5: the fit the closed-loop issue asks for)",
     ]

@@ -14,10 +14,11 @@ epochs; batch 18; Adam. The predictions for t+1 are compared with the data at t+
 The defaults are this project's recipe, each departure from the paper a setting (docs/training.md
 measures them): the joints predicted as a step from the present ones (``joint_output="step"``),
 the expert's commands as labels (``labels="commands"``), 150 epochs of 100-tick windows drawn
-within each demo's motion, lr 3e-3. It trains model D on the 36 demos in under 15 minutes at one
-thread on this project's 2-core CPU, and the shipped D it made opens 71 of 90 bags
-(docs/results.md). ``--full`` sets the paper's: 10,000 epochs of whole sequences at lr 1e-3, the
-alpha ramp over the first 1,000, the printed g_a, the next joints as labels, the angle output.
+within each demo's motion, the last ending where the motion ends (``window_to_end``), lr 3e-3. It
+trains model D on the 36 demos in about 15 minutes at one thread on this project's 2-core CPU;
+docs/results.md has what the shipped D it made opens. ``--full`` sets the paper's: 10,000 epochs
+of whole sequences at lr 1e-3, the alpha ramp over the first 1,000, the printed g_a, the next
+joints as labels, the angle output.
 
 The run folder holds ``checkpoint.pt`` (the latest, every ``--checkpoint-every`` epochs; what
 ``--resume`` and the policy load), ``log.jsonl`` (one line per epoch: every loss term, alpha, the
@@ -38,6 +39,7 @@ plain tensors and Python values, loaded with ``torch.load(weights_only=True)``.
 import argparse
 import dataclasses
 import json
+import math
 import os
 import sys
 import time
@@ -95,6 +97,12 @@ class TrainConfig:
     lr: float = 3e-3
     """Adam's learning rate (the paper's setup: Adam's default 1e-3; the recipe's windows give
     eight times the updates of smaller batches of time, and take 3e-3: docs/training.md)."""
+    lr_schedule: str = "constant"
+    """"constant": ``lr`` throughout (the paper's Adam); "cosine": ``lr`` x (1 + cos(pi x epoch /
+    epochs)) / 2, set at the start of each epoch (epochs, not batches, are counted), falling from
+    ``lr`` to near 0 at the last epoch (Loshchilov and Hutter, SGDR, 2017), so the final weights
+    are not the last of a noisy walk. ``--resume`` with other ``epochs`` stretches the curve from
+    where it is."""
     betas: tuple = (0.9, 0.999)
     """Adam's betas."""
     seed: int = 0
@@ -120,6 +128,20 @@ class TrainConfig:
     frames it holds after an early success, which teach only to stand still: docs/training.md),
     and shuffles them; each window starts from a zero LSTM state. The same compute then makes
     T // window times more updates, from batches mixed over demos and times."""
+    window_to_end: bool = True
+    """With ``window`` (and two or more windows per demo): the last of each demo's windows ends at
+    the last tick of its motion, the first starts at tick 0, those between at random (the recipe;
+    False: all but the first at random). Drawn at random, a window covers a tick near the end of
+    the motion in few epochs: the last tick of a (ii) demo whose motion lasts 173 ticks falls in
+    a random 100-tick window in 1 of 74 epochs, so the end of the pull, where a slow arm runs out
+    of time, was the least trained (docs/research-log.md)."""
+    burn_in: bool = False
+    """With ``window``: start each window's LSTM from the state it has in a trial at that tick,
+    the model run without gradient over the demo's ticks before the window (from tick 0, with the
+    same input noise), instead of from a zero state. In a trial the LSTM runs the whole 10 s from
+    tick 0; windows from a zero state never show it a state older than ``window`` ticks. Not in
+    the paper (it trains whole sequences); "burn-in" as in recurrent replay (Kapturowski et al.,
+    R2D2, 2019). docs/research-log.md measures it."""
     labels: str = "commands"
     """What the joint predictions learn: "commands", the arm targets the expert sent at t (the
     robot is driven by commands, and its servos move a little less per tick than commanded), or
@@ -160,9 +182,21 @@ class TrainConfig:
         cfg = self.model_config()
         return float(cfg.bins) if (self.joint_loss == "per_joint" and cfg.use_smt) else 1.0
 
+    def lr_at(self, epoch: int) -> float:
+        """Adam's learning rate in ``epoch`` (``lr_schedule``)."""
+        if self.lr_schedule == "cosine":
+            return self.lr * 0.5 * (1.0 + math.cos(math.pi * epoch / self.epochs))
+        return self.lr
+
     def schedule(self) -> AlphaSchedule:
         end = self.alpha_end_epoch or max(1, self.epochs // 10)
         return AlphaSchedule(self.alpha_start, self.alpha_end, end)
+
+
+LR_SCHEDULES = ("constant", "cosine")
+ABSENT_MEANS = {"window_to_end": False, "burn_in": False, "lr_schedule": "constant"}
+"""Settings added after runs were saved, and what a run whose checkpoint lacks them did (for
+``resume``: such a run is not taken for one of today's recipe)."""
 
 
 class TrainingDiverged(RuntimeError):
@@ -192,8 +226,15 @@ def _check_config(tc: TrainConfig):
     if tc.joint_loss not in ("per_joint", "paper"):
         raise ValueError(f"joint_loss: expected 'per_joint' or 'paper', got {tc.joint_loss!r}")
     check_int("window", tc.window, 2, none=True, what="ticks")
+    if tc.burn_in and (tc.window is None or tc.feedback):
+        raise ValueError(
+            "burn_in: needs windows (window = None trains whole sequences from tick 0) and "
+            f"teacher forcing (feedback = 0); got window={tc.window}, feedback={tc.feedback}"
+        )
     check_number("feedback", tc.feedback, 0, 1, hi_open=False)
     check_number("lr", tc.lr, 0, 1, lo_open=True)
+    if tc.lr_schedule not in LR_SCHEDULES:
+        raise ValueError(f"lr_schedule: expected one of {LR_SCHEDULES}, got {tc.lr_schedule!r}")
 
 
 def _step(lt, opt, epoch, ckpt_path, bar):
@@ -217,34 +258,64 @@ def _step(lt, opt, epoch, ckpt_path, bar):
     opt.step()
 
 
-def window_starts(dataset: DemoDataset, window: int, gen: torch.Generator):
+def window_starts(dataset: DemoDataset, window: int, gen: torch.Generator, to_end=False):
     """One epoch's windows (``TrainConfig.window``), shuffled: (items, starts), each (N x T //
     window,). T // window windows per demo: the first at tick 0, the others at random starts
     within the demo's motion (``DemoDataset.motion_ticks``: a window ends at its last real frame
-    at the latest, or at tick ``window`` where the motion is shorter than a window)."""
+    at the latest, or at tick ``window`` where the motion is shorter than a window). ``to_end``
+    (``TrainConfig.window_to_end``): the last ends at the motion's last tick (that latest start)."""
     per = dataset.length // window
     items = torch.arange(len(dataset)).repeat_interleave(per)
     room = torch.tensor([max(m, window) - window + 1 for m in dataset.motion_ticks])[items]
     starts = (torch.rand(items.shape, generator=gen) * room).long().clamp_(max=room - 1)
+    if to_end and per >= 2:
+        starts[per - 1 :: per] = room[per - 1 :: per] - 1
     starts[::per] = 0
     order = torch.randperm(len(items), generator=gen)
     return items[order], starts[order]
 
 
+@torch.no_grad()
+def burn_in_state(model, dataset: DemoDataset, idx, starts, noise, gen, device) -> tuple:
+    """``TrainConfig.burn_in``: the LSTM state (h, c), each (1, B, hidden), at each window's
+    start: the model run teacher-forced, without gradient, over ticks 0 .. start-1 of its demo
+    (zero where the window starts at tick 0). ``noise``: (image, joints) std, as the window's."""
+    hidden = model.cfg.hidden
+    h = torch.zeros(1, len(idx), hidden, device=device)  # (1, B, hidden)
+    c = torch.zeros_like(h)
+    for j in torch.nonzero(starts > 0).flatten().tolist():
+        s = int(starts[j])
+        seq = dataset.batch(idx[j : j + 1])  # the whole demo, (1, T, ...)
+        pre = {k: v[:, :s] for k, v in seq.items()}  # ticks 0 .. s-1
+        pre = add_noise(pre, *noise, generator=gen)
+        pre = {k: v.to(device) for k, v in pre.items()}
+        tactile = pre["tactile"] if model.cfg.use_tactile else None
+        out = model(pre["image"], tactile, pre["joints"])
+        h[:, j], c[:, j] = out.state[0][:, 0], out.state[1][:, 0]
+    return h, c
+
+
 def batch_loss(
-    model, inputs: dict, targets: dict, alpha: float, joints_weight: float = 1.0, feedback=0.0
+    model,
+    inputs: dict,
+    targets: dict,
+    alpha: float,
+    joints_weight: float = 1.0,
+    feedback=0.0,
+    state=None,
 ):
     """The combined loss g of one batch: the model run over ``inputs`` (image, tactile, joints,
     as ``DemoDataset.batch`` gives them; ``feedback`` as in ``TrainConfig``), its predictions
     compared with ``targets`` (the joint predictions with ``targets["joints_target"]`` where the
-    demos carry their own labels, zipdpl/research/blend.py; else with the next joints)."""
+    demos carry their own labels, zipdpl/research/blend.py; else with the next joints).
+    ``state``: the LSTM's initial (h, c) (``burn_in_state``; None: zeros)."""
     tactile = inputs["tactile"] if model.cfg.use_tactile else None
     if feedback:  # a study, measured and not adopted (zipdpl/research/feedback.py)
         from zipdpl.research.feedback import forward_with_feedback
 
         out = forward_with_feedback(model, inputs["image"], tactile, inputs["joints"], feedback)
     else:  # teacher forcing, as the paper
-        out = model(inputs["image"], tactile, inputs["joints"])
+        out = model(inputs["image"], tactile, inputs["joints"], state)
     return combined_loss(
         out,
         targets["image"],
@@ -302,8 +373,8 @@ def train(tc: TrainConfig, resume: bool = False, progress_bar: bool = True, on_e
             )
         saved = ckpt.get("train_config", {})
         now = _jsonable(dataclasses.asdict(tc))
-        # A setting added after the run was saved counts as its default.
-        saved = {**_jsonable(dataclasses.asdict(TrainConfig())), **saved}
+        # A setting added after the run was saved counts as what that run did: its default then
+        saved = {**_jsonable(dataclasses.asdict(TrainConfig())), **ABSENT_MEANS, **saved}
         changed = {
             k: (saved.get(k), now[k])
             for k in now
@@ -379,12 +450,15 @@ def train(tc: TrainConfig, resume: bool = False, progress_bar: bool = True, on_e
     t0 = time.time()
     for epoch in bar:
         alpha = schedule(epoch)
+        lr = tc.lr_at(epoch)
+        for group in opt.param_groups:
+            group["lr"] = lr
         model.train()
         sums: dict[str, float] = {}
         if tc.window is None:  # the paper: batches of whole sequences
             items, starts = torch.randperm(n, generator=gen), None
         else:
-            items, starts = window_starts(train_set, tc.window, gen)
+            items, starts = window_starts(train_set, tc.window, gen, tc.window_to_end)
         m = len(items)
         for i in range(0, m, tc.batch_size):
             idx = items[i : i + tc.batch_size]
@@ -395,11 +469,17 @@ def train(tc: TrainConfig, resume: bool = False, progress_bar: bool = True, on_e
             noisy = add_noise(clean, tc.image_noise, tc.joints_noise, generator=gen)
             clean = {k: v.to(device) for k, v in clean.items()}
             noisy = {k: v.to(device) for k, v in noisy.items()}
-            lt = batch_loss(model, noisy, clean, alpha, joints_weight, tc.feedback)
+            state = None
+            if tc.burn_in:
+                noise = (tc.image_noise, tc.joints_noise)
+                state = burn_in_state(
+                    model, train_set, idx, starts[i : i + tc.batch_size], noise, gen, device
+                )
+            lt = batch_loss(model, noisy, clean, alpha, joints_weight, tc.feedback, state)
             _step(lt, opt, epoch, ckpt_path, bar)
             for k, v in lt.as_dict().items():
                 sums[k] = sums.get(k, 0.0) + v * len(idx)
-        row = {"epoch": epoch, "alpha": alpha, **{k: v / m for k, v in sums.items()}}
+        row = {"epoch": epoch, "alpha": alpha, "lr": lr, **{k: v / m for k, v in sums.items()}}
         if val_set is not None and ((epoch + 1) % tc.val_every == 0 or epoch + 1 == tc.epochs):
             row.update(
                 {
@@ -569,6 +649,9 @@ FULL = {
     "joint_loss": "paper",
     "lr": 1e-3,
     "window": None,
+    "burn_in": False,
+    "window_to_end": False,
+    "lr_schedule": "constant",
     "labels": "next_joints",
     "joint_output": "angle",
 }
