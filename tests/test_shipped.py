@@ -27,7 +27,8 @@ def test_shipped_checkpoint_loads_as_model_d():
     assert len(ck["train_files"]) == 36 and sorted(ck["demo_seeds"]) == list(range(36))
     assert checkpoint_name(ck) == "D" and ck["config"]["joint_output"] == "step"
     recipe = TrainConfig()
-    for k in ("lr", "window", "labels", "joint_output", "joints_noise", "image_noise"):
+    fields = ("lr", "lr_schedule", "window", "window_to_end", "burn_in", "labels", "joint_output")
+    for k in (*fields, "joints_noise", "image_noise", "batch_size", "joint_loss"):
         assert ck["train_config"][k] == getattr(recipe, k), k
     res = json.loads((CK / "D.eval.json").read_text())
     assert res["scene_version"] == res["trained_scene_version"] == ck["scene_version"]
@@ -40,22 +41,28 @@ def test_shipped_checkpoint_loads_as_model_d():
 
 
 def committed_trials():
-    """Two committed trials of the shipped D's evaluation: the failed one that got least far (it
-    ran the whole 10 s; none dropped the puller) and the opened one that took fewest ticks."""
+    """Three committed trials of the shipped D's evaluations, as (file, row): of D.eval.json the
+    opened trial that took fewest ticks and the one that took most (it opened in every trial), and
+    of D.eval_warmup5.json the failed trial that got least far (it ran the whole 10 s)."""
     rows = json.loads((CK / "D.eval.json").read_text())["rows"]
-    failed = min((r for r in rows if not r["success"]), key=lambda r: r["progress"])
-    opened = min((r for r in rows if r["outcome"] == "opened"), key=lambda r: r["ticks"])
-    return [failed, opened]
+    opened = [r for r in rows if r["outcome"] == "opened"]
+    picks = [("D.eval.json", min(opened, key=lambda r: r["ticks"]))]
+    picks.append(("D.eval.json", max(opened, key=lambda r: r["ticks"])))
+    rows5 = json.loads((CK / "D.eval_warmup5.json").read_text())["rows"]
+    failed = min((r for r in rows5 if not r["success"]), key=lambda r: r["progress"])
+    return [*picks, ("D.eval_warmup5.json", failed)]
 
 
-@pytest.mark.parametrize("row", committed_trials(), ids=lambda r: r["outcome"])
-def test_shipped_model_reruns_its_committed_trials(env, row):
-    """The model itself, not its metadata: two of D.eval.json's trials rerun here end as
+@pytest.mark.parametrize(
+    "name,row", committed_trials(), ids=lambda x: x if isinstance(x, str) else x["outcome"]
+)
+def test_shipped_model_reruns_its_committed_trials(env, name, row):
+    """The model itself, not its metadata: three of the committed trials rerun here end as
     committed, and their Table II loads and jammed ticks are the per-tick values' max, mean and
     count. The evaluation ran one torch thread per worker; so does this rerun."""
     import torch
 
-    res = json.loads((CK / "D.eval.json").read_text())
+    res = json.loads((CK / name).read_text())
     policy = Policy.from_checkpoint(
         CK / "D.pt",
         use_command_offset=res["command_offset"],
@@ -108,10 +115,13 @@ def by_hand(rows) -> dict:
     }
 
 
-@pytest.mark.parametrize("name", ["D.eval.json", "D.eval_warmup0.json"])
+@pytest.mark.parametrize("name", ["D.eval.json", "D.eval_warmup5.json"])
 def test_shipped_evaluation_is_consistent(name):
+    from zipdpl.policy import WARMUP_TICKS
+
     res = json.loads((CK / name).read_text())
     assert res["trials_per_state"] == 30 and res["seeds"] == [1000, 1029]
+    assert res["warmup_ticks"] == (WARMUP_TICKS if name == "D.eval.json" else 5)
     assert res["epoch"] == load_checkpoint(CK / "D.pt")["epoch"]  # made from this checkpoint
     assert not set(range(1000, 1030)) & set(load_checkpoint(CK / "D.pt")["demo_seeds"])
     rows = res["rows"]

@@ -174,7 +174,14 @@ def demo(
     out.mkdir(parents=True, exist_ok=True)
     warmup_ticks = WARMUP_TICKS if warmup_ticks is None else warmup_ticks
     policy = Policy.from_checkpoint(checkpoint, warmup_ticks=warmup_ticks)
-    print(f"model {policy.name}; the robot holds still for the first {warmup_ticks} ticks")
+    print(
+        f"model {policy.name}; "
+        + (
+            f"the robot holds still for the first {warmup_ticks} ticks"
+            if warmup_ticks
+            else "its predictions sent from the first tick (no warm-up)"
+        )
+    )
     env = UnzipEnv()
     recorder = None
     if html:

@@ -28,13 +28,15 @@ which, sent as a target as is, would hold the puller with little force. The offs
 demos' command. ``Policy.from_checkpoint(..., use_command_offset=False)`` turns it off for the
 experiment.
 
-A second one: **the warm-up**. For the first ``warmup_ticks`` ticks (default 5, 0.25 s) the robot
+A second one, off by default: **the warm-up**. For the first ``warmup_ticks`` ticks the robot
 holds its pose (the targets are the measured joints, the gripper shut) while the model steps
 through the real observations and its LSTM state builds up; from then on its predictions are
-sent. From a zero state the model's first predictions are its worst (the shipped D errs by about
-0.2 rad at t = 0 against 0.05 later, teacher-forced), and one such command throws the hand off the
-puller. ``warmup_ticks=0`` sends every prediction from the first tick, as the paper describes.
-docs/results.md gives both and how 5 was chosen (on seeds 2000-2009, not the evaluation seeds).
+sent. It was made for models that predicted the angles themselves, whose first predictions from a
+zero state threw the hand off the puller (5 ticks, chosen on seeds 2000-2009). The recipe's D
+predicts the step from the present joints, its first steps stay within a demo's, and the
+warm-up's 0.25 s only cost it time: without it two training seeds opened 67 and 87 of the 90
+selection-seed bags, with it 62 and 87 (docs/research-log.md). The default is 0, every prediction
+sent from the first tick, as the paper describes; ``warmup_ticks=5`` gives the old one.
 
 Command smoothing (measured, not adopted) wraps a ``Policy``: zipdpl/research/smoothing.py.
 """
@@ -49,7 +51,7 @@ from zipdpl.checks import check_int
 from zipdpl.data import Bounds
 from zipdpl.model import DeepPredictiveModel
 
-WARMUP_TICKS = 5  # see the module docstring
+WARMUP_TICKS = 0  # see the module docstring (the warm-up)
 
 
 def _offset(command_offset) -> torch.Tensor:
