@@ -25,6 +25,10 @@ state, and ``--skip`` leaves them out):
   fast turning of state (ii)'s first 2 s would outweigh the pull). A model that errs little may
   still be slow: at 0.9 the arm runs a tenth behind the demonstrations and a state-(ii) trial,
   whose demos take 8.6 of its 10 s, times out.
+
+The seeds default to the selection seeds (2000-...), never the demos' (0-35) nor the evaluation's
+(1000-1029). ``fit`` returns a dict: per state and "all", for "model", "stand_still" and
+"constant_velocity", the per-joint lists and their means, and the model's ``pace``.
 """
 
 import argparse
