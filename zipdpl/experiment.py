@@ -164,7 +164,7 @@ def experiment(
     from zipdpl.checkpoint import RUN_CHECKPOINT, load_checkpoint
     from zipdpl.evaluate import DEFAULT_SEED, evaluate
     from zipdpl.policy import WARMUP_TICKS
-    from zipdpl.train import TrainConfig, read_log, train
+    from zipdpl.train import read_log, train
 
     setting = setting or zipdpl.pick("class", "fast")
     if setting not in SETTINGS:

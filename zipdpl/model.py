@@ -308,10 +308,8 @@ class DeepPredictiveModel(nn.Module):
         # Heads: predicted joints (M values, or M x J logits with SMT), attention points and
         # tactile features for t+1.
         code, joint_logits = self._joint_head(h) if joint_out is None else joint_out
-        pred_joints, origin = code, None
-        if cfg.joint_output == "step":  # not in the paper: a^_{t+1} = a_t + range x (y - 0.5)
-            origin = joints
-            pred_joints = origin + cfg.step_range * (code - 0.5)  # (B, T, M)
+        pred_joints = self.joints_from_code(code, joints)  # (B, T, M)
+        origin = joints if cfg.joint_output == "step" else None
         predicted_points = torch.sigmoid(self.points_head(h)).reshape(b, t, k, 2)  # (B, T, K, 2)
         pred_tactile = None
         if cfg.use_tactile:
@@ -342,6 +340,14 @@ class DeepPredictiveModel(nn.Module):
             predicted_points=predicted_points,
             state=state,
         )
+
+    def joints_from_code(self, code, joints):
+        """The head's value y (..., M) -> the predicted joints at t+1: y itself
+        (joint_output="angle", the paper), or, not in the paper, the step from the present
+        ``joints`` a_t: a^_{t+1} = a_t + step_range x (y - 0.5) (joint_output="step")."""
+        if self.cfg.joint_output == "step":
+            return joints + self.cfg.step_range * (code - 0.5)
+        return code
 
     def _joint_head(self, h):
         """LSTM output (B, T, hidden) -> the head's value y (B, T, M) in [0, 1] (the predicted

@@ -96,7 +96,7 @@ class TrainConfig:
     """Sequences per batch (the paper: 18)."""
     lr: float = 3e-3
     """Adam's learning rate (the paper's setup: Adam's default 1e-3; the recipe's windows give
-    eight times the updates of smaller batches of time, and take 3e-3: docs/training.md)."""
+    twice the updates, of smaller batches of time, and take 3e-3: docs/training.md)."""
     lr_schedule: str = "constant"
     """"constant": ``lr`` throughout (the paper's Adam); "cosine": ``lr`` x (1 + cos(pi x epoch /
     epochs)) / 2, set at the start of each epoch (epochs, not batches, are counted), falling from
@@ -124,9 +124,10 @@ class TrainConfig:
     window: int | None = 100
     """Train on windows of this many ticks instead of whole sequences (None: whole sequences, as
     the paper; the recipe: 100). Each epoch cuts T // window windows from every demo, the first at
-    tick 0 (where a trial starts), the others at random ticks of the demo's motion (not in the
-    frames it holds after an early success, which teach only to stand still: docs/training.md),
-    and shuffles them; each window starts from a zero LSTM state. The same compute then makes
+    tick 0 (where a trial starts), the last ending where the motion ends (``window_to_end``), the
+    others at random ticks of the demo's motion (not in the frames it holds after an early
+    success, which teach only to stand still: docs/training.md), and shuffles them; each window
+    starts from a zero LSTM state (``burn_in``: from the trial's). The same compute then makes
     T // window times more updates, from batches mixed over demos and times."""
     window_to_end: bool = True
     """With ``window`` (and two or more windows per demo): the last of each demo's windows ends at

@@ -19,10 +19,13 @@ from zipdpl.train import train
 
 
 def small(variant):
-    return dataclasses.replace(VARIANTS[variant], bins=50, hidden=16)
+    """A small model of ``variant``; "C+step" / "D+step": with the recipe's step output."""
+    name, _, step = variant.partition("+")
+    cfg = dataclasses.replace(VARIANTS[name], bins=50, hidden=16)
+    return dataclasses.replace(cfg, joint_output="step") if step else cfg
 
 
-@pytest.mark.parametrize("variant", "ACD")
+@pytest.mark.parametrize("variant", ["A", "C", "D", "C+step", "D+step"])
 @pytest.mark.parametrize("feedback", [0.4, 1.0])
 def test_feedback_is_a_closed_loop_of_steps(variant, feedback):
     # forward_with_feedback against a loop of step() that builds each joint input by hand:

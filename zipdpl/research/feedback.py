@@ -54,9 +54,7 @@ def forward_with_feedback(
         hs.append(hi)
         inputs.append(ji)
         outs.append(model._joint_head(hi))  # (B, 1, M), (B, 1, M, J) or None
-        prediction = outs[-1][0]  # the joints for i + 1 (joint_output="angle"), or the step's code
-        if model.cfg.joint_output == "step":
-            prediction = ji + model.cfg.step_range * (prediction - 0.5)
+        prediction = model.joints_from_code(outs[-1][0], ji)  # (B, 1, M): the joints for i + 1
     h = torch.cat(hs, dim=1)  # (B, T, hidden)
     logits = None if outs[0][1] is None else torch.cat([o[1] for o in outs], dim=1)  # (B,T,M,J)
     joint_out = (torch.cat([o[0] for o in outs], dim=1), logits)  # (B, T, M), ...
