@@ -33,6 +33,7 @@ def test_shipped_checkpoint_loads_as_model_d():
     res = json.loads((CK / "D.eval.json").read_text())
     assert res["scene_version"] == res["trained_scene_version"] == ck["scene_version"]
     assert ck["scene_version"] == SCENE_VERSION
+    assert {"cpu", "torch", "mujoco"} <= set(res["machine"])  # where its trials replay exactly
     policy = Policy.from_checkpoint(CK / "D.pt", variant="D")
     # the commands are the labels: no offset on the arm; the gripper's squeeze (commanded shut,
     # measured 0.7 mm open on the puller)
@@ -58,9 +59,15 @@ def committed_trials():
 )
 def test_shipped_model_reruns_its_committed_trials(env, name, row):
     """The model itself, not its metadata: three of the committed trials rerun here end as
-    committed, and their Table II loads and jammed ticks are the per-tick values' max, mean and
-    count. The evaluation ran one torch thread per worker; so does this rerun."""
+    committed, and the Table II loads and jammed ticks of a trial are its per-tick values' max,
+    mean and count. The evaluation ran one torch thread per worker; so does this rerun. On the
+    machine that made the evaluation (its ``machine``: the same CPU model, torch and MuJoCo) the
+    rerun is exact; on another CPU the last digits differ and a trial amplifies them, so there it
+    ends the same way within 2 ticks, 0.01 of the zipper and 3 % of the loads (the shipped D's 90
+    trials, rerun on a second CPU: ticks within 2, progress within 0.006, loads within 2.5 %)."""
     import torch
+
+    from zipdpl.evaluate import machine
 
     res = json.loads((CK / name).read_text())
     policy = Policy.from_checkpoint(
@@ -89,15 +96,28 @@ def test_shipped_model_reruns_its_committed_trials(env, name, row):
         )
     finally:
         torch.set_num_threads(threads)
-    for k in ("seed", "bag_state", "success", "dropped", "outcome", "ticks", "jammed_ticks"):
-        assert got[k] == row[k], k
-    for k in ("progress", "load_max", "load_mean"):
-        assert got[k] == pytest.approx(row[k], rel=1e-6), k
+    # the rerun's own figures are its per-tick values'
     loads = got["frames"]["load"][1:]  # after each tick (the first is the reset's)
-    assert len(loads) == len(jammed) == row["ticks"]
-    assert row["load_max"] == pytest.approx(max(loads), rel=1e-6)
-    assert row["load_mean"] == pytest.approx(np.mean(loads), rel=1e-6)
-    assert row["jammed_ticks"] == sum(jammed)
+    assert len(loads) == len(jammed) == got["ticks"]
+    assert got["load_max"] == pytest.approx(max(loads), rel=1e-9)
+    assert got["load_mean"] == pytest.approx(np.mean(loads), rel=1e-9)
+    assert got["jammed_ticks"] == sum(jammed)
+    # and they are the committed trial's
+    for k in ("seed", "bag_state", "success", "dropped", "outcome"):
+        assert got[k] == row[k], k
+    here = {k: v for k, v in machine().items() if k != "platform"}
+    there = {k: v for k, v in res.get("machine", {}).items() if k != "platform"}
+    if here == there:
+        for k in ("ticks", "jammed_ticks"):
+            assert got[k] == row[k], k
+        for k in ("progress", "load_max", "load_mean"):
+            assert got[k] == pytest.approx(row[k], rel=1e-6), k
+    else:
+        for k in ("ticks", "jammed_ticks"):
+            assert abs(got[k] - row[k]) <= 2, k
+        assert got["progress"] == pytest.approx(row["progress"], abs=0.01)
+        for k in ("load_max", "load_mean"):
+            assert got[k] == pytest.approx(row[k], rel=0.03), k
 
 
 def by_hand(rows) -> dict:

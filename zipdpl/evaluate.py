@@ -177,9 +177,37 @@ def evaluate(
             "zipdpl_version": zipdpl.__version__,
             "scene_version": SCENE_VERSION,  # the simulator the trials ran on
             "trained_scene_version": ckpt.get("scene_version") if ckpt else None,
+            "machine": machine(),  # trials replay exactly only on the same CPU and versions
         }
     )
     return out
+
+
+def machine() -> dict:
+    """Where trials ran: the CPU model, the platform and the versions of torch and MuJoCo.
+
+    A trial is deterministic on one machine, but another CPU (its SIMD paths in MuJoCo's solver and
+    torch's kernels) moves its numbers in the last digits, and a trial amplifies that: the shipped
+    D's 90 trials rerun on a second CPU ended the same way, with ticks within 2 and loads within
+    2.5 % (docs/results.md). ``tests/test_shipped.py`` asks for an exact replay only where this
+    matches the evaluation's."""
+    import platform
+
+    import mujoco
+    import torch
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return {
+        "cpu": cpu,
+        "platform": platform.platform(),
+        "torch": torch.__version__,
+        "mujoco": mujoco.__version__,
+    }
 
 
 def summarise(rows: list[dict], states=BAG_STATES) -> dict:
