@@ -165,28 +165,44 @@ def test_shipped_evaluation_is_consistent(name):
 
 
 def test_reproduction_rows_agree_with_checkpoints_and_docs():
-    """The ablation's committed rows (data/sample/ablation/): one per model A-E for the first
-    training seed, each made from the committed checkpoint of that model, and docs/results.md holds
-    the tables built from exactly these rows."""
+    """The ablation's committed rows (data/sample/ablation/): models A-E, each for the same
+    training seeds, with today's recipe on today's scene; the released A, B, C and E are the first
+    seed's runs, D's first row is the shipped D's committed evaluation (the same run), and
+    docs/results.md holds the tables built from exactly these rows."""
+    from zipdpl.experiment import row_from_results
     from zipdpl.reproduce import BEGIN, END, load_rows, tables_markdown
+    from zipdpl.train import DEFAULT_EPOCHS
 
     rows = load_rows(CK.parent / "ablation")
-    first = min(r["seed"] for r in rows)
-    assert sorted(r["name"] for r in rows if r["seed"] == first) == list("ABCDE")
+    seeds = {m: sorted(r["seed"] for r in rows if r["name"] == m) for m in "ABCDE"}
+    assert all(s == seeds["D"] for s in seeds.values()) and seeds["D"], seeds
+    assert sorted(r["name"] for r in rows) == sorted(list("ABCDE") * len(seeds["D"]))
+    first = seeds["D"][0]
     for r in rows:
         n = r["trials_per_state"]
         assert n == 30 and r["variant"] == r["name"] and r["overrides"] == ""
+        assert r["setting"] == "paper" and r["epochs"] == DEFAULT_EPOCHS
+        assert r["scene_version"] == SCENE_VERSION
         for state, k in r["successes"].items():
             total = 3 * n if state == "all" else n
             assert r["success"][state] == pytest.approx(k / total)
-        # the committed ablation is scene version 1's, trained 300 epochs with the previous
-        # recipe; the released A, B, C and E are its first seed's runs. D's row came from the
-        # previous shipped D, which the recipe's D has replaced (docs/results.md says so)
-        assert r["epochs"] == 300
+            if state != "all":
+                assert sum(r["outcomes"][state].values()) == n
         if r["seed"] == first and r["name"] != "D":
             ck = load_checkpoint(CK / f"{r['name']}.pt")
             assert ck["variant"] == r["name"] and ck["epoch"] == r["epochs"]
-            assert sorted(ck["demo_seeds"]) == list(range(36)) and ck["scene_version"] == "1"
-    assert load_checkpoint(CK / "D.pt")["epoch"] != 300
+            assert ck["train_config"]["seed"] == first and "optimizer" not in ck
+            assert sorted(ck["demo_seeds"]) == list(range(36))
+            assert ck["scene_version"] == SCENE_VERSION
+    # D's first row: the shipped D's evaluation, counted again from its trial rows
+    (d,) = [r for r in rows if r["name"] == "D" and r["seed"] == first]
+    res = json.loads((CK / "D.eval.json").read_text())
+    assert load_checkpoint(CK / "D.pt")["train_config"]["seed"] == first
+    again = row_from_results(res, name="D", seed=first)
+    for k in ("successes", "load", "drops", "outcomes", "epochs", "scene_version"):
+        assert json.loads(json.dumps(again[k])) == d[k], k
+    for state in ("i", "ii", "iii"):
+        mine = [t for t in res["rows"] if t["bag_state"] == state]
+        assert d["successes"][state] == sum(t["success"] for t in mine)
     docs = (CK.parents[2] / "docs" / "results.md").read_text()
     assert f"{BEGIN}\n{tables_markdown(rows)}\n{END}" in docs, "run reproduce --tables-only"
