@@ -1,12 +1,23 @@
 """The checkpoint module stands on its own: the policy and evaluation never import the trainer,
-a loaded checkpoint can be handed on instead of a path, and a checkpoint names its model."""
+no core module imports the research wing, a loaded checkpoint can be handed on instead of a path,
+and a checkpoint names its model (one saved before ``joint_output`` existed: the paper's angle)."""
 
+import ast
 import subprocess
 import sys
+from pathlib import Path
 
 from tiny import TINY, tiny_checkpoint
 
-from zipdpl.checkpoint import SHIPPED, as_checkpoint, checkpoint_name, load_checkpoint
+import zipdpl
+from zipdpl.checkpoint import (
+    ABSENT_CONFIG,
+    SHIPPED,
+    as_checkpoint,
+    checkpoint_name,
+    load_checkpoint,
+    model_from_checkpoint,
+)
 from zipdpl.policy import Policy
 
 
@@ -17,6 +28,67 @@ def test_policy_and_evaluation_do_not_import_the_trainer():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def _imports_research(tree: ast.AST, package: str = "zipdpl") -> list[str]:
+    """Every ``import zipdpl.research...`` / ``from zipdpl.research... import`` (also ``from zipdpl
+    import research``, and relative forms resolved from ``package``, the module's package)
+    anywhere in ``tree``, functions included, as "line N: ...", in line order."""
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            parts = package.split(".")
+            base = parts[: len(parts) - node.level + 1] if node.level else []
+            module = ".".join(base + ([node.module] if node.module else []))
+            names = [module] + [f"{module}.{a.name}" for a in node.names]
+        else:
+            continue
+        if any(n == "zipdpl.research" or n.startswith("zipdpl.research.") for n in names):
+            found.append((node.lineno, f"line {node.lineno}: {ast.unparse(node)}"))
+    return [text for _, text in sorted(found)]
+
+
+def test_no_core_module_imports_the_research_wing():
+    """zipdpl/research/ builds on the core (train's hooks, the policy's wrappers), never the
+    other way: no module outside it imports it, not even inside a function. Exempt: the command
+    dispatcher (zipdpl/__main__.py, which imports each command's module when it runs) and the
+    exercises."""
+    root = Path(zipdpl.__file__).parent
+    offenders, seen = {}, 0
+    for path in sorted(root.rglob("*.py")):
+        rel = path.relative_to(root).as_posix()
+        if rel.startswith(("research/", "exercises/")) or rel == "__main__.py":
+            continue
+        seen += 1
+        package = ".".join(["zipdpl", *path.relative_to(root).parent.parts])
+        found = _imports_research(ast.parse(path.read_text(), filename=str(path)), package)
+        if found:
+            offenders[f"zipdpl/{rel}"] = found
+    assert seen > 20  # the core was walked (train.py, model.py, sim/*.py, ...)
+    assert not offenders, f"core modules that import zipdpl.research: {offenders}"
+
+
+def test_the_research_import_finder_finds_every_form():
+    code = """
+import zipdpl.research.blend
+import os, zipdpl.research
+from zipdpl.research.burn_in import burn_in_hooks
+from zipdpl import research
+def f():
+    from zipdpl.research import smoothing
+from .research import dart
+from ..research import noise
+import zipdpl.researcher  # not the wing
+from zipdpl import train
+from . import policy
+from .sim import env
+"""
+    found = _imports_research(ast.parse(code))  # as in a module of zipdpl/
+    assert [f.split(":")[0] for f in found] == [f"line {n}" for n in (2, 3, 4, 5, 7, 8)]
+    found = _imports_research(ast.parse(code), "zipdpl.sim")  # as in a module of zipdpl/sim/
+    assert [f.split(":")[0] for f in found] == [f"line {n}" for n in (2, 3, 4, 5, 7, 9)]
 
 
 def test_a_loaded_checkpoint_is_the_same_as_its_path(demos, tmp_path):
@@ -35,9 +107,20 @@ def test_checkpoint_names_its_model(demos, tmp_path):
     # the tiny sizes differ from B's, and are named in the order of their fields' names
     want = "B" + "".join(f"+{k}={v}" for k, v in sorted(TINY.items()))
     assert checkpoint_name(ckpt) == want
-    # names count from the recipe's form (the step output): the paper's own form says so
+    # the variants have the recipe's joint output (the step): the paper's own form says so
     paper = load_checkpoint(
         tiny_checkpoint(demos, tmp_path / "d", epochs=1, variant="D", joint_output="angle")
     )
+    assert paper["config"]["joint_output"] == "angle"
     tiny = {**TINY, "joint_output": "angle"}
-    assert checkpoint_name(paper) == "D" + "".join(f"+{k}={v}" for k, v in sorted(tiny.items()))
+    want = "D" + "".join(f"+{k}={v}" for k, v in sorted(tiny.items()))
+    assert checkpoint_name(paper) == want
+    # a checkpoint saved before joint_output existed held the paper's angle output
+    assert ABSENT_CONFIG == {"joint_output": "angle"}
+    recipe = load_checkpoint(tiny_checkpoint(demos, tmp_path / "r", epochs=1))
+    assert recipe["config"]["joint_output"] == "step" and checkpoint_name(recipe) == "D" + "".join(
+        f"+{k}={v}" for k, v in sorted(TINY.items())
+    )
+    del recipe["config"]["joint_output"]
+    assert checkpoint_name(recipe) == want
+    assert model_from_checkpoint(recipe)[0].cfg.joint_output == "angle"

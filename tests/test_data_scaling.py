@@ -172,7 +172,7 @@ def test_own_joint_labels_replace_the_next_joints_as_targets(demos, tmp_path):
 
     from zipdpl.losses import combined_loss
     from zipdpl.model import DeepPredictiveModel, get_variant
-    from zipdpl.train import batch_loss
+    from zipdpl.train import Batch, batch_loss
 
     files = find_demos(demos)[:2]
     d = load_demo(files[1])
@@ -193,7 +193,8 @@ def test_own_joint_labels_replace_the_next_joints_as_targets(demos, tmp_path):
     torch.manual_seed(0)
     model = DeepPredictiveModel(get_variant("D", **TINY)).eval()
     with torch.no_grad():
-        got = float(batch_loss(model, b, b, alpha=0.1).joints)
+        batch = Batch(b, b, torch.tensor([0, 1]), None, ds, None, (0.0, 0.0))  # no noise
+        got = float(batch_loss(model, batch, alpha=0.1).joints)
         out = model(b["image"], b["tactile"], b["joints"])
         labels = combined_loss(out, b["image"], b["tactile"], b["joints_target"], 0.1, model.smt)
         nexts = combined_loss(out, b["image"], b["tactile"], b["joints"], 0.1, model.smt)

@@ -34,11 +34,17 @@ def test_variant(capsys):
     cfg = solutions.my_variant()
     assert check_variant(cfg)
     assert check_variant(solutions.my_variant)  # the function itself, as the notebook passes it
-    assert check_variant(cfg, {"name": "D+num_points=8", "success": {"i": 0.5, "all": 0.2}})
+    mine = {"name": "D+num_points=8", "seed": 0, "success": {"i": 0.5, "all": 0.2}}
+    d = {"name": "D", "seed": 0, "success": {"i": 0.9, "all": 0.8}}
+    result = {"name": "D+num_points=8", "rows": [mine], "baseline": [d], "verdict": "D > it"}
+    assert check_variant(cfg, result)
     assert not check_variant(VARIANTS["B"])
     assert not check_variant("D")
-    assert not check_variant(cfg, {"name": "D", "success": {"i": 0.5}})
-    assert not check_variant(cfg, {"name": "D+num_points=8", "success": {"i": 50.0}})
+    assert not check_variant(cfg, {**result, "name": "D"})
+    assert not check_variant(cfg, {**result, "rows": [{**mine, "success": {"i": 50.0}}]})
+    assert not check_variant(cfg, {**result, "baseline": None})  # a lone number: no verdict
+    assert not check_variant(cfg, {**result, "baseline": [{**d, "name": "B"}]})
+    assert not check_variant(cfg, mine)  # one row, not experiment's result
 
     def stub():
         raise NotImplementedError
@@ -47,3 +53,4 @@ def test_variant(capsys):
     out = capsys.readouterr().out
     assert "not done yet" in out
     assert "model B itself" in out and "not for your variant" in out
+    assert "not in [0, 1]" in out and "D's beside" in out and "not model D" in out

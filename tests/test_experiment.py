@@ -1,29 +1,74 @@
-"""Experiments and the reproduction: variants resolve to the nearest named model, a run is
+"""Experiments and the reproduction: a model has one name (the nearest named model and its
+changes) for its config, its run and its checkpoint, a run is
 trained and evaluated once and reused after, the tables aggregate seeds as numpy does by hand."""
 
+import dataclasses
 import json
 import shutil
 
 import numpy as np
 import pytest
-from tiny import TINY
+from tiny import TINY, tiny_config
 
-from zipdpl.experiment import experiment, resolve, variant_name
-from zipdpl.model import VARIANTS, ModelConfig, get_variant
+from zipdpl.checkpoint import checkpoint_name, load_checkpoint
+from zipdpl.experiment import experiment, summary, train_and_evaluate
+from zipdpl.model import VARIANTS, ModelConfig, get_variant, model_name, nearest_variant
 from zipdpl.reproduce import BEGIN, END, aggregate, load_rows, reproduce, tables_markdown
+from zipdpl.train import TrainConfig, train
+
+# (model, its name, its nearest variant and overrides), by hand: the nearest of the paper's
+# models A-E (the fewest differing fields, ties to D) and the fields changed in it, sorted by name;
+# the variants themselves have the recipe's joint output, the step
+NAMES = [
+    (ModelConfig(), "D", ("D", {})),
+    (ModelConfig(joint_output="angle"), "D+joint_output=angle", ("D", {"joint_output": "angle"})),
+    (VARIANTS["B"], "B", ("B", {})),
+    (ModelConfig(use_tactile=False), "B", ("B", {})),
+    (ModelConfig(num_points=8), "D+num_points=8", ("D", {"num_points": 8})),
+    (get_variant("A", hidden=50), "A+hidden=50", ("A", {"hidden": 50})),
+    (
+        get_variant("C", num_points=2, hidden=8),
+        "C+hidden=8+num_points=2",
+        ("C", {"num_points": 2, "hidden": 8}),
+    ),
+    (ModelConfig(use_smt=False), "C", ("C", {})),
+    ("E", "E", ("E", {})),
+    (
+        get_variant("B", joint_output="angle"),
+        "B+joint_output=angle",
+        ("B", {"joint_output": "angle"}),
+    ),
+]
+# the tiny sizes (tests/tiny.py) added to three of them, as their checkpoints are named
+TINY_NAMES = {
+    "D+joint_output=angle": "D+bins=50+conv_channels=(4, 4)+hidden=16+joint_output=angle"
+    "+tactile_features=4",
+    "B": "B+bins=50+conv_channels=(4, 4)+hidden=16+tactile_features=4",
+    "D+num_points=8": "D+bins=50+conv_channels=(4, 4)+hidden=16+num_points=8+tactile_features=4",
+}
 
 
-def test_a_variant_is_the_nearest_named_model_plus_its_changes():
-    assert resolve(ModelConfig(num_points=8)) == ("D", {"num_points": 8})
-    assert resolve(VARIANTS["B"]) == ("B", {})
-    assert resolve(get_variant("A", hidden=50)) == ("A", {"hidden": 50})
-    assert resolve("E") == ("E", {})
-    assert get_variant("B", hidden=8).differences(VARIANTS["B"]) == {"hidden": 8}
-    assert variant_name(get_variant("C", num_points=2, hidden=8)) == "C+hidden=8+num_points=2"
+def test_a_model_has_one_name_for_its_config_its_run_and_its_checkpoint(demos, tmp_path):
+    """``model_name``, ``nearest_variant``, ``TrainConfig.name`` and ``checkpoint_name`` of a
+    run trained with the model all give the table's name."""
+    trained = set()
+    for cfg, name, (variant, overrides) in NAMES:
+        assert nearest_variant(cfg) == (variant, overrides), name
+        assert model_name(cfg) == name
+        assert TrainConfig(variant=variant, overrides=overrides).name() == name
+        if name in TINY_NAMES and name not in trained:
+            trained.add(name)
+            tiny = {**TINY, **overrides}
+            assert model_name(get_variant(variant, **tiny)) == TINY_NAMES[name]
+            assert TrainConfig(variant=variant, overrides=tiny).name() == TINY_NAMES[name]
+            tc = tiny_config(demos, tmp_path / name, variant, epochs=1)
+            _, path = train(dataclasses.replace(tc, overrides=tiny), progress_bar=False)
+            assert checkpoint_name(load_checkpoint(path)) == TINY_NAMES[name]
+    assert trained == set(TINY_NAMES)
     with pytest.raises(ValueError, match="variant"):
-        resolve("F")
+        model_name("F")
     with pytest.raises(ValueError, match="ModelConfig"):
-        resolve(3)
+        model_name(3)
 
 
 def _kw(demos):
@@ -33,7 +78,7 @@ def _kw(demos):
 def test_experiment_row_matches_its_evaluation_and_is_reused(demos, tmp_path):
     cfg = get_variant("D", **TINY)
     run = tmp_path / "run"
-    row = experiment(cfg, trials=2, out=str(run), **_kw(demos))
+    row = train_and_evaluate(cfg, trials=2, out=str(run), **_kw(demos))
     res = json.loads((run / "eval.json").read_text())
     # the row, by hand from the evaluation's trial rows
     for st in ("i", "ii", "iii"):
@@ -47,16 +92,30 @@ def test_experiment_row_matches_its_evaluation_and_is_reused(demos, tmp_path):
         else:
             assert row["load"][st] is None
     assert row["success"]["all"] == sum(r["success"] for r in res["rows"]) / 6
-    assert row["name"] == variant_name(cfg) and row["epochs"] == 1
+    assert row["name"] == model_name(cfg) and row["epochs"] == 1
     # called again: neither trained nor evaluated again
     stamp = [(run / f).stat().st_mtime_ns for f in ("checkpoint.pt", "eval.json")]
-    assert experiment(cfg, trials=2, out=str(run), **_kw(demos)) == row
+    assert train_and_evaluate(cfg, trials=2, out=str(run), **_kw(demos)) == row
     assert [(run / f).stat().st_mtime_ns for f in ("checkpoint.pt", "eval.json")] == stamp
     # another protocol: evaluated again, not retrained
-    row3 = experiment(cfg, trials=3, out=str(run), **_kw(demos))
+    row3 = train_and_evaluate(cfg, trials=3, out=str(run), **_kw(demos))
     assert row3["trials_per_state"] == 3 and (run / "checkpoint.pt").stat().st_mtime_ns == stamp[0]
     with pytest.raises(ValueError, match="setting"):
-        experiment(cfg, setting="huge", out=str(run))
+        train_and_evaluate(cfg, setting="huge", out=str(run))
+
+
+def test_experiment_trains_the_papers_joint_output_under_its_name(demos, tmp_path):
+    """``train_and_evaluate(ModelConfig(joint_output="angle"))``: the paper's model D (at its own
+    sizes; seconds of training here) is trained as such, and its row says so."""
+    run = tmp_path / "paper_d"
+    row = train_and_evaluate(
+        ModelConfig(joint_output="angle"), trials=1, out=str(run), **_kw(demos)
+    )
+    ckpt = load_checkpoint(run / "checkpoint.pt")
+    assert ckpt["config"]["joint_output"] == "angle" and ckpt["variant"] == "D"
+    assert ckpt["train_config"]["overrides"] == {"joint_output": "angle"}
+    assert row["name"] == checkpoint_name(ckpt) == "D+joint_output=angle"
+    assert (row["variant"], row["overrides"]) == ("D", "joint_output=angle")
 
 
 def _row(name, seed, succ, load=None):
@@ -184,7 +243,7 @@ def test_only_the_paper_setting_writes_the_committed_results(monkeypatch, demos,
     committed = {f: f.stat().st_mtime_ns for f in rep.DEFAULT_ROWS.glob("*.json")}
     docs = rep.DEFAULT_DOC.read_text()
     fake = _row("A", 0, (1, 0, 1))
-    monkeypatch.setattr(rep, "experiment", lambda *a, **kw: dict(fake))  # no training here
+    monkeypatch.setattr(rep, "train_and_evaluate", lambda *a, **kw: dict(fake))  # no training here
     rows = rep.reproduce("A", seeds=(0,), setting="class", data=demos, out=tmp_path)
     assert [r["name"] for r in rows] == ["A"] and rows[0]["setting"] == "class"
     assert json.loads((tmp_path / "rows_class" / "A_s0.json").read_text())["setting"] == "class"
@@ -226,8 +285,52 @@ def test_without_collected_demos_the_sample_demos_are_used(tmp_path, monkeypatch
     assert default_demos("elsewhere") == "elsewhere"  # and a folder given wins over both
 
 
-def test_the_progress_bar_names_the_variant():
-    from zipdpl.train import TrainConfig
+def test_a_variant_is_placed_beside_model_d_trained_once_and_reused(demos, tmp_path, monkeypatch):
+    """``experiment`` trains the variant and model D in the same setting, on the same demos, for
+    the same seeds; D's runs are trained at the first call and reused by a later variant's; the
+    verdict is ``zipdpl.compare``'s."""
+    import zipdpl.evaluate
+    from zipdpl.compare import compare
 
-    assert TrainConfig(variant="D", overrides={"num_points": 8}).name() == "D+num_points=8"
-    assert TrainConfig(variant="B").name() == "B"
+    evaluated = []
+    real_evaluate = zipdpl.evaluate.evaluate
+
+    def counting_evaluate(checkpoint, **kw):
+        evaluated.append(str(checkpoint))
+        return real_evaluate(checkpoint, **kw)
+
+    monkeypatch.setattr(zipdpl.evaluate, "evaluate", counting_evaluate)
+    kw = dict(_kw(demos), runs=tmp_path, seeds=(0, 1), trials=1)
+    result = experiment(ModelConfig(num_points=2), **kw)
+    assert result["name"] == "D+num_points=2" and result["setting"] == "fast"
+    assert [(r["name"], r["seed"]) for r in result["rows"]] == [
+        ("D+num_points=2", s) for s in (0, 1)
+    ]
+    assert [(r["name"], r["seed"]) for r in result["baseline"]] == [("D", 0), ("D", 1)]
+    want = compare(result["rows"], result["baseline"], "D+num_points=2", "D")
+    assert result["comparison"] == want and result["verdict"] == want.verdict
+    runs = {p.name for p in tmp_path.iterdir()}
+    assert len(runs) == 4 and {r for r in runs if r.startswith("D_fast")} == {
+        r["run"].rsplit("/", 1)[1] for r in result["baseline"]
+    }
+    assert len(evaluated) == 4
+    d_runs = [tmp_path / r for r in runs if r.startswith("D_fast")]
+    stamps = {p: (p / "checkpoint.pt").stat().st_mtime_ns for p in d_runs}
+    # another variant: only its own two runs are trained and evaluated; D's are reused
+    other = experiment(ModelConfig(num_points=3), **kw)
+    assert other["baseline"] == result["baseline"]
+    assert len(evaluated) == 6 and all("num_points=3" in e for e in evaluated[4:])
+    assert {p: (p / "checkpoint.pt").stat().st_mtime_ns for p in d_runs} == stamps
+    assert len(list(tmp_path.iterdir())) == 6
+    text = summary(other)
+    assert "D+num_points=3 (fast setting)" in text and other["verdict"] in text
+    # model D itself: its runs, no baseline, nothing trained or evaluated again
+    d = experiment("D", **kw)
+    assert d["baseline"] is None and d["comparison"] is None and "itself" in d["verdict"]
+    assert d["rows"] == result["baseline"] and len(evaluated) == 6
+    # one training seed: the rows, but no verdict
+    one = experiment(ModelConfig(num_points=2), **dict(kw, seeds=(0,)))
+    assert one["verdict"].startswith("spread unknown") and one["comparison"].interval is None
+    assert len(evaluated) == 6
+    with pytest.raises(ValueError, match="seeds"):
+        experiment(ModelConfig(num_points=2), **dict(kw, seeds=(0, 0)))

@@ -66,8 +66,9 @@ def _batch(cfg, b=2, t=4, seed=0):
 
 
 def test_combined_loss_pairs_predictions_with_the_next_step():
+    # the paper's angle output: the SMT target is the next joints themselves
     torch.manual_seed(0)
-    cfg = dataclasses.replace(VARIANTS["D"], bins=30, hidden=8)
+    cfg = dataclasses.replace(VARIANTS["D"], bins=30, hidden=8, joint_output="angle")
     model = DeepPredictiveModel(cfg)
     image, tactile, joints = _batch(cfg)
     out = model(image, tactile, joints)
@@ -99,7 +100,7 @@ def test_combined_loss_pairs_predictions_with_the_next_step():
 
 def test_combined_loss_without_smt_and_tactility():
     torch.manual_seed(0)
-    cfg = dataclasses.replace(VARIANTS["A"], hidden=8)
+    cfg = dataclasses.replace(VARIANTS["A"], hidden=8, joint_output="angle")
     model = DeepPredictiveModel(cfg)
     image, _, joints = _batch(cfg)
     out = model(image, None, joints)

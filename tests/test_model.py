@@ -18,12 +18,14 @@ def small(variant, **kw):
     return dataclasses.replace(VARIANTS[variant], bins=50, hidden=16, **kw)
 
 
+@pytest.mark.parametrize("joint_output", ["step", "angle"])
 @pytest.mark.parametrize("variant", "ABCDE")
-def test_output_shapes(variant):
+def test_output_shapes(variant, joint_output):
     torch.manual_seed(0)
-    cfg = small(variant)
+    cfg = small(variant, joint_output=joint_output)
     model = DeepPredictiveModel(cfg)
-    out = model(*inputs(cfg))
+    image, tactile, joints = inputs(cfg)
+    out = model(image, tactile, joints)
     assert out.image.shape == (B, T, 3, 64, 64)
     assert out.joints.shape == (B, T, 8)
     assert out.points.shape == (B, T, 4, 2)
@@ -37,9 +39,14 @@ def test_output_shapes(variant):
         assert out.joint_logits.shape == (B, T, 8, 50)
     else:
         assert out.joint_logits is None
-    for name in ("image", "joints", "points", "predicted_points"):
+    for name in ("image", "joint_code", "points", "predicted_points"):
         v = getattr(out, name)
         assert v.min() >= 0 and v.max() <= 1, name
+    if joint_output == "angle":  # the joints are the head's value in [0, 1]
+        assert torch.equal(out.joints, out.joint_code) and out.step_origin is None
+    else:  # a step of at most step_range / 2 from the present joints (it may leave [0, 1])
+        assert (out.joints - joints).abs().max() <= cfg.step_range / 2 + 1e-6
+        assert torch.equal(out.step_origin, joints)
 
 
 def test_variants_are_the_papers_list():
@@ -49,14 +56,16 @@ def test_variants_are_the_papers_list():
     assert (c.use_smt, c.use_tactile, c.tactile_encoder) == (False, True, "cnn")
     assert (d.use_smt, d.use_tactile, d.tactile_encoder) == (True, True, "cnn")
     assert (e.use_smt, e.use_tactile, e.tactile_encoder) == (True, True, "fc")
-    assert d == ModelConfig()
+    assert d == ModelConfig() and d.joint_output == "step"  # the recipe's joint output
+    assert all(v.joint_output == "step" for v in VARIANTS.values())
     assert (d.num_points, d.bins, d.sigma, d.joints, d.image_size) == (4, 1000, 0.1, 8, 64)
 
 
+@pytest.mark.parametrize("joint_output", ["step", "angle"])
 @pytest.mark.parametrize("variant", "ABCDE")
-def test_step_reproduces_forward(variant):
+def test_step_reproduces_forward(variant, joint_output):
     torch.manual_seed(1)
-    cfg = small(variant)
+    cfg = small(variant, joint_output=joint_output)
     model = DeepPredictiveModel(cfg).eval()
     image, tactile, joints = inputs(cfg, seed=1)
     with torch.no_grad():
@@ -228,3 +237,29 @@ def test_joint_output_is_checked():
         ModelConfig(joint_output="delta")
     with pytest.raises(ValueError, match="step_range"):
         ModelConfig(step_range=0.0)
+
+
+@pytest.mark.parametrize("variant", "AD")
+def test_encode_and_decode_around_the_lstm_are_forward(variant):
+    """The public halves a study steps the LSTM between (zipdpl/research/feedback.py):
+    ``decode(lstm(encode(x)))`` is ``forward``; ``check_inputs`` gives (B, T) or names the input."""
+    torch.manual_seed(0)
+    model = DeepPredictiveModel(small(variant)).eval()
+    image, tactile, joints = inputs(model.cfg)
+    tac = tactile if model.cfg.use_tactile else None
+    with torch.no_grad():
+        full = model(image, tac, joints)
+        x, points, features = model.encode(image, tac, joints)
+        h, state = model.lstm(x, None)
+        parts = model.decode(h, state, points, features, joints)
+        code, logits = model.joint_code(h)
+    assert x.shape[:2] == (B, T) and h.shape == (B, T, model.cfg.hidden)
+    for name in ("image", "tactile", "joints", "joint_logits", "joint_code", "points"):
+        a, b = getattr(full, name), getattr(parts, name)
+        assert (a is None and b is None) or torch.equal(a, b), name
+    assert torch.equal(code, full.joint_code) and torch.equal(state[0], full.state[0])
+    assert model.check_inputs(image, tac, joints, sequence=True) == (B, T)
+    tac0 = None if tac is None else tac[:, 0]
+    assert model.check_inputs(image[:, 0], tac0, joints[:, 0], sequence=False)[0] == B
+    with pytest.raises(ValueError, match="joints"):
+        model.check_inputs(image, tac, joints[..., :3], sequence=True)

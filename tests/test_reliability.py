@@ -11,13 +11,15 @@ import re
 import shutil
 import socket
 import subprocess
+import sys
+import time
 import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
-from tiny import TINY, tiny_checkpoint, tiny_config
+from tiny import SAMPLE, TINY, tiny_checkpoint, tiny_config
 
 import zipdpl.bench as bench_mod
 import zipdpl.demo as demo_mod
@@ -26,8 +28,9 @@ import zipdpl.reproduce as reproduce_mod
 import zipdpl.sim.bench as sim_bench
 from zipdpl.checkpoint import SHIPPED, load_checkpoint
 from zipdpl.data import find_demos, load_demo, save_demo
-from zipdpl.train import config_from_args, read_log, train
-from zipdpl.train import main as train_main
+from zipdpl.train import read_log, train
+from zipdpl.train_cli import config_from_args
+from zipdpl.train_cli import main as train_main
 
 
 def _refuse(what):
@@ -213,7 +216,7 @@ def test_reproduce_checks_seeds_and_workers_before_collecting(tmp_path, monkeypa
     import zipdpl.sim.collect
 
     monkeypatch.setattr(zipdpl.sim.collect, "collect", _refuse("collecting the demos"))
-    monkeypatch.setattr(reproduce_mod, "experiment", _refuse("training"))
+    monkeypatch.setattr(reproduce_mod, "train_and_evaluate", _refuse("training"))
     missing = str(tmp_path / "MISSING")
     kw = dict(data=missing, out=str(tmp_path / "out"), rows_dir=None, doc=None, chart=None)
     with pytest.raises(ValueError, match=r"seeds: expected an integer >= 0 .*got -1"):
@@ -356,3 +359,529 @@ def test_the_live_viewer_listens_on_127_0_0_1_only(env):
     finally:
         viewer.close()
     assert len(addresses) >= 2 and set(addresses) == {"127.0.0.1"}  # web and ZeroMQ
+
+
+# ---- 12. a checkpoint's bytes and dtypes are checked on load; bad weights name the file --------
+
+
+def _flip_tensor_bytes(path: Path, n: int = 64):
+    """Invert ``n`` bytes in the middle of the largest tensor stored in the checkpoint ``path``
+    (its zip member, found from its local header): a damaged disk or download."""
+    import struct
+
+    with zipfile.ZipFile(path) as z:
+        info = max(z.infolist(), key=lambda i: i.file_size)
+    raw = bytearray(path.read_bytes())
+    at = info.header_offset
+    name_len, extra_len = struct.unpack("<HH", raw[at + 26 : at + 30])
+    start = at + 30 + name_len + extra_len + info.file_size // 2
+    raw[start : start + n] = bytes(b ^ 0xFF for b in raw[start : start + n])
+    path.write_bytes(bytes(raw))
+    return info.filename
+
+
+def test_a_checkpoint_with_flipped_bytes_is_refused_and_the_committed_ones_load(tmp_path):
+    bad = tmp_path / "flipped.pt"
+    shutil.copy(SHIPPED, bad)
+    member = _flip_tensor_bytes(bad)
+    with pytest.raises(ValueError, match=r"flipped\.pt: corrupted: .*CRC") as e:
+        load_checkpoint(bad)
+    assert member in str(e.value)
+    for path in sorted(SHIPPED.parent.glob("*.pt")):  # committed before the check: unchanged
+        assert load_checkpoint(path)["format"] == "zipdpl-checkpoint"
+
+
+def test_a_checkpoint_with_integer_weights_is_refused_naming_the_key(tmp_path):
+    ck = load_checkpoint(SHIPPED)
+    key = next(iter(ck["model"]))
+    ck["model"][key] = ck["model"][key].long()
+    torch.save(ck, tmp_path / "int64.pt")
+    with pytest.raises(ValueError, match=rf"int64\.pt: weights '{re.escape(key)}' .*torch\.int64"):
+        load_checkpoint(tmp_path / "int64.pt")
+
+
+def test_weights_that_overflow_are_refused_on_load_naming_the_checkpoint(tmp_path):
+    from zipdpl.policy import Policy
+
+    ck = load_checkpoint(SHIPPED)
+    ck["model"] = {k: v * 1e30 for k, v in ck["model"].items()}  # finite, but absurd
+    torch.save(ck, tmp_path / "huge.pt")
+    with pytest.raises(ValueError, match=r"huge\.pt: .*NaN or inf"):
+        Policy.from_checkpoint(tmp_path / "huge.pt")
+
+
+# ---- 13. evaluate: outputs that are inputs, duplicate states, orphaned workers, other scenes ----
+
+
+def test_evaluate_refuses_an_output_that_is_its_input_or_another_output(tmp_path, capsys):
+    ckpt = tmp_path / "m.pt"
+    shutil.copy(SHIPPED, ckpt)
+    before = ckpt.read_bytes()
+    for argv, named in (
+        (["--checkpoint", str(ckpt), "--json", str(ckpt)], "--json"),
+        (["--checkpoint", str(ckpt), "--csv", str(tmp_path / "." / "m.pt")], "--csv"),
+        (["--stand-still", "--json", str(tmp_path / "r"), "--csv", str(tmp_path / "r")], "--csv"),
+    ):
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(evaluate_mod, "evaluate", _refuse("a trial"))
+            assert evaluate_mod.main(argv) == 2
+        err = capsys.readouterr().err
+        assert named in err and ("--checkpoint" in err or "--json" in err), err
+    assert ckpt.read_bytes() == before
+
+
+def test_evaluate_refuses_duplicate_states_before_any_trial(monkeypatch):
+    import zipdpl.sim
+    from zipdpl.sim.expert import StandStill
+
+    monkeypatch.setattr(zipdpl.sim, "UnzipEnv", _refuse("the simulator"))
+    with pytest.raises(ValueError, match=r"states: .*'i' twice"):
+        evaluate_mod.evaluate(StandStill(), trials=1, states=["i", "i"], progress_bar=False)
+
+
+def _gone(pid: int, within: float) -> bool:
+    """True once process ``pid`` has ended (or is a zombie, ended but not reaped) within
+    ``within`` seconds."""
+    import time
+
+    end = time.time() + within
+    while time.time() < end:
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            return True
+        if state in ("Z", "X"):
+            return True
+        time.sleep(0.1)
+    return False
+
+
+_SLOW_EVALUATION = '''
+import os, sys, time
+from pathlib import Path
+from zipdpl.evaluate import evaluate
+from zipdpl.sim.expert import StandStill
+
+class Slow(StandStill):
+    """Stands still, slowly (a trial outlasts the test); says which worker is in a trial."""
+    def act(self, obs):
+        (Path(sys.argv[1]) / str(os.getpid())).touch()
+        time.sleep(0.5)
+        return super().act(obs)
+
+if __name__ == "__main__":
+    evaluate(Slow(), trials=4, states=["i"], workers=2, progress_bar=False)
+'''
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads Linux's /proc")
+def test_evaluate_workers_end_with_their_parent(tmp_path):
+    import signal
+    import time
+
+    script, marks = tmp_path / "slow_evaluation.py", tmp_path / "in_a_trial"
+    script.write_text(_SLOW_EVALUATION)
+    marks.mkdir()
+    parent = subprocess.Popen(
+        [sys.executable, str(script), str(marks)], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    workers = []
+    try:
+        end = time.time() + 120  # spawning imports torch and MuJoCo in each worker
+        while len(workers) < 2 and time.time() < end and parent.poll() is None:
+            time.sleep(0.1)
+            workers = [int(p.name) for p in marks.iterdir()]
+        assert len(workers) == 2, parent.communicate(timeout=5)[1].decode()
+        parent.kill()  # kill -9, in the middle of the workers' trials: no chance to stop its pool
+        parent.wait()
+        assert all(_gone(pid, 5.0) for pid in workers), "workers outlived their parent"
+    finally:
+        for pid in workers:
+            if not _gone(pid, 0):
+                os.kill(pid, signal.SIGKILL)
+        if parent.poll() is None:
+            parent.kill()
+        parent.communicate()
+
+
+def test_evaluate_refuses_a_checkpoint_of_another_scene_unless_allowed(tmp_path, monkeypatch):
+    from zipdpl.sim.env import SCENE_VERSION
+
+    ck = load_checkpoint(SHIPPED)
+    ck["scene_version"] = "1"
+    torch.save(ck, tmp_path / "old.pt")
+    want = (
+        rf"old\.pt: trained on demos of scene version '1'.* '{SCENE_VERSION}'.*--allow-other-scene"
+    )
+    with pytest.raises(ValueError, match=want):
+        evaluate_mod.evaluate(tmp_path / "old.pt", trials=1, states=["i"], max_ticks=1)
+    res = evaluate_mod.evaluate(
+        tmp_path / "old.pt",
+        trials=1,
+        states=["i"],
+        max_ticks=1,
+        allow_other_scene=True,
+        progress_bar=False,
+    )
+    assert res["trained_scene_version"] == "1" and res["allow_other_scene"] is True
+    seen = _capture(evaluate_mod, "evaluate", monkeypatch)
+    evaluate_mod.main(["--checkpoint", str(tmp_path / "old.pt"), "--allow-other-scene"])
+    assert seen["allow_other_scene"] is True
+
+
+# ---- 14. demos: another scene, failed, beyond the joints' range, one tick ------------------------
+
+
+def _copies(demos, folder, **fields):
+    """Copies of the tiny demos in ``folder``, with ``fields`` replaced in each (numpy's own
+    writer, not save_demo)."""
+    folder.mkdir()
+    for f in sorted(demos.glob("*.npz")):
+        with np.load(f) as z:
+            np.savez(folder / f.name, **{**{k: z[k] for k in z.files}, **fields})
+    return sorted(folder.glob("*.npz"))
+
+
+def test_demos_of_another_scene_are_refused_unless_allowed(demos, tmp_path):
+    from zipdpl.data import DemoDataset
+    from zipdpl.sim.env import SCENE_VERSION
+
+    old = _copies(demos, tmp_path / "old", scene_version=np.array("1"))
+    want = rf"{re.escape(old[0].name)}: .*scene version '{SCENE_VERSION}'.*'1'.*allow_other_scene"
+    with pytest.raises(ValueError, match=want):
+        DemoDataset(old)
+    assert DemoDataset(old, allow_other_scene=True).scene_version == "1"
+    mixed = [*old[:2], *sorted(demos.glob("*.npz"))[2:]]
+    with pytest.raises(ValueError, match="scene version"):
+        DemoDataset(mixed, allow_other_scene=True)  # mixed versions: never
+    assert len(DemoDataset(find_demos(SAMPLE))) == 12  # the committed demos: still trainable
+
+
+def test_a_failed_demo_or_one_beyond_the_joint_range_is_refused_naming_the_file(demos, tmp_path):
+    from zipdpl.data import DemoDataset
+
+    good = sorted(demos.glob("*.npz"))
+    failed = demo_with(demos, tmp_path / "failed.npz", success=np.array(False))
+    with pytest.raises(ValueError, match=r"failed\.npz: .*success False"):
+        DemoDataset([failed, *good[1:]])
+    joints = load_demo(good[0])["joints"].copy()
+    joints[5, 1] = 1e6
+    wild = demo_with(demos, tmp_path / "wild.npz", joints=joints)
+    with pytest.raises(ValueError, match=r"wild\.npz: field 'joints' holds 1e\+06 for joint2"):
+        DemoDataset([wild, *good[1:]])
+
+
+def test_the_joint_range_is_the_simulators(env):
+    from zipdpl.data import JOINT_RANGE
+
+    lo, hi = JOINT_RANGE
+    np.testing.assert_allclose(lo, env.action_space.low, atol=1e-4)
+    np.testing.assert_allclose(hi, env.action_space.high, atol=1e-4)
+
+
+def test_demos_of_one_tick_are_refused_naming_the_file(demos, tmp_path):
+    from zipdpl.data import DemoDataset
+
+    folder = tmp_path / "short"
+    folder.mkdir()
+    for f in sorted(demos.glob("*.npz"))[:3]:
+        d = load_demo(f)
+        for k in ("image", "tactile", "joints", "action", "load", "progress"):
+            d[k] = d[k][:1]
+        save_demo(folder / f.name, **d)
+    first = sorted(folder.glob("*.npz"))[0].name
+    with pytest.raises(ValueError, match=rf"{re.escape(first)}: .*1 tick.* at least 2"):
+        DemoDataset(find_demos(folder))
+
+
+# ---- 15. the policy refuses observations that are not finite ------------------------------------
+
+
+def test_the_policy_refuses_an_infinite_observation_naming_the_key(env):
+    from zipdpl.policy import Policy
+
+    policy = Policy.from_checkpoint(SHIPPED)
+    obs, _ = env.reset(seed=1000, options={"bag_state": "i"})
+    for key in ("joints", "tactile"):
+        bad = dict(obs, **{key: obs[key].copy()})
+        bad[key].flat[0] = np.inf
+        policy.reset()
+        with pytest.raises(ValueError, match=rf"obs\['{key}'\]: .*inf"):
+            policy.act(bad)
+
+
+# ---- 16. the meshcat server ends with its parent ------------------------------------------------
+
+
+_VIEWER_PARENT = """
+import time
+from zipdpl.sim.meshcat_server import start_visualizer
+vis = start_visualizer()
+print("server", vis.window.server_proc.pid, flush=True)
+time.sleep(60)
+"""
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads Linux's /proc")
+def test_the_meshcat_server_ends_with_its_parent():
+    import signal
+
+    parent = subprocess.Popen(
+        [sys.executable, "-c", _VIEWER_PARENT], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    server = None
+    try:
+        for line in parent.stdout:  # meshcat prints its URL first
+            if line.startswith(b"server "):
+                server = int(line.split()[1])
+                break
+        assert server is not None, parent.stderr.read().decode()
+        parent.kill()  # kill -9: its atexit hook that stops the server does not run
+        parent.wait()
+        assert _gone(server, 5.0), "the meshcat server outlived its parent"
+    finally:
+        if server is not None and not _gone(server, 0):
+            os.kill(server, signal.SIGKILL)
+        if parent.poll() is None:
+            parent.kill()
+        parent.wait()
+        parent.stdout.close()
+        parent.stderr.close()
+
+
+# ---- 17. an image size the camera cannot render is refused --------------------------------------
+
+
+@pytest.mark.parametrize("size", [0, -64, 64.0, True, 10_000])
+def test_an_env_image_size_that_cannot_render_is_refused(size):
+    from zipdpl.sim import UnzipEnv
+
+    with pytest.raises(ValueError, match=r"image_size: expected an integer"):
+        UnzipEnv(image_size=size)
+
+
+# ---- 18. late errors made early, naming the flag or the file ------------------------------------
+
+
+def test_collect_and_demo_refuse_a_bad_seed_or_out_before_any_episode(
+    tmp_path, monkeypatch, capsys
+):
+    import zipdpl.sim
+    import zipdpl.sim.collect as collect_mod
+
+    monkeypatch.setattr(collect_mod, "UnzipEnv", _refuse("the simulator"))
+    monkeypatch.setattr(zipdpl.sim, "UnzipEnv", _refuse("the simulator"))
+    (tmp_path / "file").write_text("x")
+    for argv, named in (
+        (["--seed", "-1"], "--seed: expected an integer >= 0"),
+        (["--seed", str(2**63 - 2), "--n", "2"], "--seed"),
+        (["--out", str(tmp_path / "file")], "--out"),
+        (["--out", str(tmp_path / "file" / "demos")], "--out"),
+    ):
+        with pytest.raises(SystemExit) as e:
+            collect_mod.main(["--out", str(tmp_path / "demos"), *argv])
+        assert e.value.code == 2 and named in capsys.readouterr().err
+    assert not (tmp_path / "demos").exists()
+    assert demo_mod.main(["--seed", "-1", "--out", str(tmp_path / "d")]) == 2
+    assert "--seed: expected an integer >= 0" in capsys.readouterr().err
+
+
+def test_fit_refuses_a_json_folder_before_any_trial(tmp_path, monkeypatch, capsys):
+    import zipdpl.fit as fit_mod
+
+    monkeypatch.setattr(fit_mod, "fit", _refuse("the trials"))
+    with pytest.raises(SystemExit) as e:
+        fit_mod.main(["--checkpoint", str(SHIPPED), "--json", str(tmp_path)])
+    assert e.value.code == 2 and "--json" in (err := capsys.readouterr().err) and "folder" in err
+
+
+def test_reproduce_names_a_row_file_that_is_not_a_row(tmp_path, monkeypatch):
+    import zipdpl.sim.collect
+
+    monkeypatch.setattr(zipdpl.sim.collect, "collect", _refuse("collecting the demos"))  # 1st
+    rows = tmp_path / "rows"
+    rows.mkdir()
+    (rows / "D_s0.json").write_text('{"name": "D", "seed": 0, "succ')  # a truncated write
+    kw = dict(data=str(tmp_path / "MISSING"), out=str(tmp_path / "out"), doc=None, chart=None)
+    with pytest.raises(ValueError, match=r"D_s0\.json: not a result row"):
+        reproduce_mod.reproduce("D", [0], "fast", rows_dir=rows, **kw)
+    (rows / "D_s0.json").write_text("[1, 2]")
+    with pytest.raises(ValueError, match=r"D_s0\.json: not a result row .*list"):
+        reproduce_mod.load_rows(rows)
+
+
+def test_evaluate_keeps_its_results_when_the_json_cannot_be_written(tmp_path, monkeypatch, capsys):
+    import errno
+
+    def full(res, f):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(evaluate_mod, "_write_json", full)
+    monkeypatch.setattr(evaluate_mod, "FALLBACK_DIR", tmp_path / "fallback", raising=False)
+    out = tmp_path / "res.json"
+    argv = ["--stand-still", "--trials", "1", "--states", "i", "--max-ticks", "1"]
+    assert evaluate_mod.main([*argv, "--json", str(out)]) == 1
+    err = capsys.readouterr().err
+    (kept,) = (tmp_path / "fallback").glob("*.json")
+    assert str(out) in err and "No space left" in err and str(kept) in err
+    assert not out.exists()
+    import json
+
+    assert len(json.loads(kept.read_text())["rows"]) == 1
+
+
+# ---- 19. training: one run per folder, flags named, nothing claimed that did not happen --------
+# (each test drives the command through ``zipdpl.__main__.main``, as a user would)
+
+
+def _train(argv) -> int:
+    from zipdpl.__main__ import main
+
+    return main(["train", *argv])
+
+
+def _training_in(demos, folder: Path):
+    """A second process training into ``folder`` (long enough to outlast the test), returned
+    once it is in its loop (its first log row written)."""
+    argv = ["-m", "zipdpl", "train", *_tiny_train_argv(demos, folder, 10_000)]
+    proc = subprocess.Popen([sys.executable, *argv], stderr=subprocess.DEVNULL)
+    deadline = time.time() + 60
+    while not (folder / "log.jsonl").exists():
+        assert proc.poll() is None and time.time() < deadline, "the first training did not start"
+        time.sleep(0.1)
+    return proc
+
+
+def test_a_second_training_into_a_busy_run_folder_is_refused(demos, tmp_path, capsys):
+    run = tmp_path / "run"
+    first = _training_in(demos, run)
+    try:
+        assert _train([*_tiny_train_argv(demos, run, 1), "--overwrite"]) == 2
+        assert _train([*_tiny_train_argv(demos, run, 10_000), "--resume"]) == 2
+        assert first.poll() is None  # the first training goes on, its files untouched
+    finally:
+        first.kill()
+        first.wait()
+    assert capsys.readouterr().err.count("another training is writing") == 2
+    epochs = [r["epoch"] for r in read_log(run / "log.jsonl")]
+    assert epochs == list(range(len(epochs)))  # one run's rows, none interleaved
+    # the lock goes with its process, however it ended (kill -9 here): the folder trains now
+    assert _train([*_tiny_train_argv(demos, run, 1), "--overwrite"]) == 0
+
+
+def test_an_empty_out_is_refused_and_nothing_lands_in_the_current_folder(
+    demos, tmp_path, monkeypatch, capsys
+):
+    monkeypatch.chdir(tmp_path)
+    argv = _tiny_train_argv(demos, "", 1)
+    with pytest.raises(SystemExit) as e:
+        _train(argv)
+    assert e.value.code == 2 and "--out" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_resume_of_a_finished_run_trains_nothing_and_says_so(demos, tmp_path, capsys):
+    run = tmp_path / "run"
+    assert _train(_tiny_train_argv(demos, run, 2)) == 0
+    before = (run / "checkpoint.pt").read_bytes()
+    capsys.readouterr()
+    assert _train([*_tiny_train_argv(demos, run, 1), "--resume"]) == 2  # fewer epochs than done
+    err = capsys.readouterr().err
+    assert "trained 2 epochs already" in err and "stays at epoch 2" in err
+    assert _train([*_tiny_train_argv(demos, run, 2), "--resume"]) == 0  # as many as done
+    out = capsys.readouterr().out
+    assert "nothing to do" in out and "trained D" not in out
+    assert (run / "checkpoint.pt").read_bytes() == before
+
+
+@pytest.mark.parametrize(
+    "flag,value", [("--threads", "0"), ("--seed", "-5"), ("--alpha-start", "nan")]
+)
+def test_bad_training_flags_are_refused_naming_the_flag(
+    demos, tmp_path, monkeypatch, capsys, flag, value
+):
+    import zipdpl.train
+
+    monkeypatch.setattr(zipdpl.train, "DemoDataset", _refuse("loading the demos"))
+    with pytest.raises(SystemExit) as e:
+        _train([*_tiny_train_argv(demos, tmp_path / "run", 1), flag, value])
+    assert e.value.code == 2 and f"{flag}:" in capsys.readouterr().err
+
+
+def test_an_out_that_is_a_file_or_read_only_is_refused_before_training(
+    demos, tmp_path, monkeypatch, capsys
+):
+    import zipdpl.train
+
+    monkeypatch.setattr(zipdpl.train, "DemoDataset", _refuse("loading the demos"))
+    afile = tmp_path / "afile"
+    afile.write_text("not a folder")
+    assert _train(_tiny_train_argv(demos, afile, 1)) == 2
+    assert f"--out {afile} is a file" in capsys.readouterr().err
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    real_access = os.access  # as root every folder is writable: a user's view of one that is not
+    monkeypatch.setattr(os, "access", lambda p, m: False if Path(p) == ro else real_access(p, m))
+    assert _train(_tiny_train_argv(demos, ro, 1)) == 2
+    assert f"--out {ro}: no permission to write" in capsys.readouterr().err
+
+
+def test_a_release_path_that_is_a_folder_is_refused_before_training(demos, tmp_path, capsys):
+    run = tmp_path / "run"
+    assert _train([*_tiny_train_argv(demos, run, 1), "--release", str(tmp_path)]) == 2
+    assert "--release" in capsys.readouterr().err and not (run / "log.jsonl").exists()
+
+
+def test_a_full_disk_while_saving_keeps_the_last_checkpoint_and_says_so(
+    demos, tmp_path, monkeypatch, capsys
+):
+    import zipdpl.train
+
+    real, saves = zipdpl.train.save_checkpoint, []
+
+    def full_disk(path, payload):
+        saves.append(payload["epoch"])
+        if len(saves) == 2:
+            raise OSError(28, "No space left on device")
+        return real(path, payload)
+
+    monkeypatch.setattr(zipdpl.train, "save_checkpoint", full_disk)
+    run = tmp_path / "run"
+    assert _train(_tiny_train_argv(demos, run, 3)) == 1
+    err = capsys.readouterr().err
+    assert "No space left on device" in err and "(epoch 1) is kept" in err
+    assert load_checkpoint(run / "checkpoint.pt")["epoch"] == 1
+
+
+def test_a_corrupt_optimizer_or_rng_state_is_refused_on_resume_naming_the_file(
+    demos, tmp_path, capsys
+):
+    for key, bad in (("rng", torch.zeros(3, dtype=torch.uint8)), ("optimizer", {"state": {}})):
+        run = tmp_path / key
+        assert _train(_tiny_train_argv(demos, run, 1)) == 0
+        ckpt = load_checkpoint(run / "checkpoint.pt")
+        ckpt[key] = bad
+        torch.save(ckpt, run / "checkpoint.pt")
+        capsys.readouterr()
+        assert _train([*_tiny_train_argv(demos, run, 2), "--resume"]) == 2
+        err = capsys.readouterr().err
+        assert str(run / "checkpoint.pt") in err and "cannot be restored" in err, err
+
+
+def test_ctrl_c_in_training_says_which_checkpoint_is_kept_and_how_to_resume(
+    demos, tmp_path, monkeypatch, capsys
+):
+    import zipdpl.train
+
+    real = zipdpl.train._append_log
+
+    def interrupt(path, row):
+        real(path, row)
+        if row["epoch"] == 1:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(zipdpl.train, "_append_log", interrupt)
+    run = tmp_path / "run"
+    assert _train(_tiny_train_argv(demos, run, 3)) == 130
+    err = capsys.readouterr().err
+    assert "interrupted" in err and "(epoch 1) is kept" in err and "--resume" in err

@@ -1,8 +1,11 @@
 """The shipped checkpoint and its evaluation: it loads safely, was evaluated on today's scene,
-reruns two of its committed trials to the same ends and loads, and its tables agree with the trial
-rows (counted here) and with what docs/results.md reports."""
+reruns three of its committed trials to the same ends and loads (within tolerances measured across
+hosts), runs a trial bit-identically twice in one process and in a second one, and its tables
+agree with the trial rows (counted here) and with what docs/results.md reports."""
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +18,13 @@ from zipdpl.sim.rollout import OUTCOMES, run_episode
 
 CK = Path(__file__).resolve().parents[1] / "data" / "sample" / "checkpoints"
 
+# How far a rerun of a committed trial may be from it on any host of the project's kind: ticks and
+# jammed ticks (absolute), the zipper's progress (absolute), the loads (relative). The measured
+# differences, and the margin: test_shipped_model_reruns_its_committed_trials's docstring.
+TOLERANCE = {"ticks": 3, "jammed_ticks": 3, "progress": 0.015, "load_max": 0.04, "load_mean": 0.04}
+SAME = ("seed", "bag_state", "success", "dropped", "outcome")  # equal on every host
+FRAMES = ("image", "tactile", "joints", "action", "load", "progress")  # per-tick, from ``record``
+
 
 def test_shipped_checkpoint_loads_as_model_d():
     """The shipped D is the default recipe of ``python -m zipdpl train`` on the 36 demos of
@@ -26,14 +36,23 @@ def test_shipped_checkpoint_loads_as_model_d():
     assert ck["variant"] == "D" and ck["epoch"] == DEFAULT_EPOCHS and "optimizer" not in ck
     assert len(ck["train_files"]) == 36 and sorted(ck["demo_seeds"]) == list(range(36))
     assert checkpoint_name(ck) == "D" and ck["config"]["joint_output"] == "step"
+    from zipdpl.checkpoint import ABSENT_MEANS, config_from_dict
+    from zipdpl.model import ModelConfig
+
     recipe = TrainConfig()
-    fields = ("lr", "lr_schedule", "window", "window_to_end", "burn_in", "labels", "joint_output")
-    for k in (*fields, "joints_noise", "image_noise", "batch_size", "joint_loss"):
+    fields = ("lr", "window", "window_to_end", "labels", "joints_noise", "image_noise")
+    for k in (*fields, "batch_size", "joint_loss"):
         assert ck["train_config"][k] == getattr(recipe, k), k
+    # no study's hook: a constant lr, no burn-in, no feedback (what the core does alone)
+    for k in ("lr_schedule", "burn_in", "feedback"):
+        assert ck["train_config"][k] == ABSENT_MEANS[k], k
+    # the model is ModelConfig's default: the recipe's D, with the step output
+    assert set(ck["config"]) == set(ModelConfig().__dict__)  # every field stored
+    assert config_from_dict(ck["config"]) == ModelConfig()
     res = json.loads((CK / "D.eval.json").read_text())
     assert res["scene_version"] == res["trained_scene_version"] == ck["scene_version"]
     assert ck["scene_version"] == SCENE_VERSION
-    assert {"cpu", "torch", "mujoco"} <= set(res["machine"])  # where its trials replay exactly
+    assert {"cpu", "torch", "mujoco"} <= set(res["machine"])  # where it ran (it pins no digits)
     policy = Policy.from_checkpoint(CK / "D.pt", variant="D")
     # the commands are the labels: no offset on the arm; the gripper's squeeze (commanded shut,
     # measured 0.7 mm open on the puller)
@@ -54,29 +73,24 @@ def committed_trials():
     return [*picks, ("D.eval_warmup5.json", failed)]
 
 
-@pytest.mark.parametrize(
-    "name,row", committed_trials(), ids=lambda x: x if isinstance(x, str) else x["outcome"]
-)
-def test_shipped_model_reruns_its_committed_trials(env, name, row):
-    """The model itself, not its metadata: three of the committed trials rerun here end as
-    committed, and the Table II loads and jammed ticks of a trial are its per-tick values' max,
-    mean and count. The evaluation ran one torch thread per worker; so does this rerun. On the
-    machine that made the evaluation (its ``machine``: the same CPU model, torch and MuJoCo) the
-    rerun is exact; on another CPU the last digits differ and a trial amplifies them, so there it
-    ends the same way within 2 ticks, 0.01 of the zipper and 3 % of the loads (the shipped D's 90
-    trials, rerun on a second CPU: ticks within 2, progress within 0.006, loads within 2.5 %)."""
+def rerun(env, res: dict, seed: int, bag_state: str, source=CK / "D.pt", max_ticks=None) -> dict:
+    """One closed-loop trial of ``source`` (a checkpoint's path, or a checkpoint dict) set up as
+    the evaluation ``res`` ran its trials (its command offset and warm-up), in the process state
+    of an evaluation worker (``zipdpl.evaluate._init_worker``: one torch thread, subnormal floats
+    flushed). Returns ``run_episode``'s summary with ``frames`` (every tick's observations, action,
+    load and progress) and ``jammed`` (``info["jammed"]`` after each tick). ``max_ticks``: cut
+    the trial there; None: the evaluation's own limit."""
     import torch
 
-    from zipdpl.evaluate import machine
+    from zipdpl.perf import flush_denormals
 
-    res = json.loads((CK / name).read_text())
     policy = Policy.from_checkpoint(
-        CK / "D.pt",
+        source,
         use_command_offset=res["command_offset"],
         keep_history=False,
         warmup_ticks=res["warmup_ticks"],
     )
-    jammed = []  # info["jammed"] after each tick
+    jammed = []
 
     def keep_jammed(tick, obs, info, action):
         if tick > 0:
@@ -84,40 +98,158 @@ def test_shipped_model_reruns_its_committed_trials(env, name, row):
 
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
+    flush_denormals()  # process-wide, as in every evaluation worker
     try:
         got = run_episode(
             env,
             policy,
-            row["seed"],
-            row["bag_state"],
+            seed,
+            bag_state,
             record=True,
-            max_ticks=res["max_ticks"],
+            max_ticks=res["max_ticks"] if max_ticks is None else max_ticks,
             on_tick=keep_jammed,
         )
     finally:
         torch.set_num_threads(threads)
+    got["jammed"] = jammed
+    return got
+
+
+def off_tolerance(got: dict, row: dict) -> list[str]:
+    """The fields in which the rerun ``got`` is not the committed trial ``row``: any of ``SAME``
+    that differs, and any of ``TOLERANCE`` further from the row's value than its tolerance (the
+    loads relative to the row's). An empty list: the rerun is the committed trial."""
+    off = [k for k in SAME if got[k] != row[k]]
+    for k in ("ticks", "jammed_ticks", "progress"):
+        if abs(got[k] - row[k]) > TOLERANCE[k]:
+            off.append(k)
+    for k in ("load_max", "load_mean"):
+        if abs(got[k] - row[k]) > TOLERANCE[k] * abs(row[k]):
+            off.append(k)
+    return off
+
+
+@pytest.mark.parametrize(
+    "name,row", committed_trials(), ids=lambda x: x if isinstance(x, str) else x["outcome"]
+)
+def test_shipped_model_reruns_its_committed_trials(env, name, row):
+    """The model itself, not its metadata: three of the committed trials, rerun here in full, end
+    as committed within ``TOLERANCE`` (``off_tolerance``), and the Table II loads and jammed ticks
+    of a trial are its per-tick values' max, mean and count.
+
+    The same on every host: a CPU's label does not pin its numerics (two hosts labelled
+    "AMD EPYC" with the same torch 2.13.0+cpu and MuJoCo 4.0.1 gave progress 0.98850 against the
+    committed 0.98809 in seeds 1004 (i) and 1024 (ii), issue 25), and a trial amplifies the last
+    digits. The tolerances stand above the largest differences measured by rerunning whole
+    committed evaluations, 90 trials each (`python -m zipdpl evaluate --checkpoint
+    data/sample/checkpoints/D.pt --trials 30 --seed 1000 --workers 1`, one torch thread, seeds
+    1000-1029 in each state; docs/research-log.md, 2026-12-18 and 2026-12-21):
+
+    - D.eval.json on a host of its own numerics (2026-12-21, AMD EPYC family 25 model 1, AVX2):
+      all 90 trials bit-identical;
+    - D.eval.json there with torch's kernels without SIMD (``ATEN_CPU_CAPABILITY=default``, as
+      another CPU's dispatch): ticks within 1 (79 of 90 equal), jammed ticks within 1, progress
+      within 0.0066, load_max within 1.6 %, load_mean within 1.7 %;
+    - D.eval_warmup5.json (made 2026-12-15 on another host) rerun on that one with ``--warmup 5``:
+      no trial bit-identical; ticks within 2 (77 of 90 equal), jammed ticks within 1, progress
+      within 0.0081, load_max within 1.5 %, load_mean within 1.0 %;
+    - the shipped D's evaluation of 2026-12-15 rerun on a second host (2026-12-18): ticks within
+      2, progress within 0.006, loads within 2.5 %.
+
+    Every trial ended the same way in each (and Table II agreed to 0.005 N in 2026-12-21's). So:
+    ticks and jammed ticks within 3 (measured 2 and 1), progress within 0.015 (measured 0.0081: an
+    opened trial stops on the first tick past 0.98, so one tick more or less moves it by up to a
+    tick's travel, about 0.009), the loads within 4 % (measured 2.5 %). Exact replay, where it is
+    true (one machine, one
+    process or two), is ``test_a_trial_is_bit_identical_in_one_process_and_in_two``; that the
+    tolerances still tell another model apart, ``test_another_model_fails_the_comparison``."""
+    res = json.loads((CK / name).read_text())
+    got = rerun(env, res, row["seed"], row["bag_state"])
     # the rerun's own figures are its per-tick values'
     loads = got["frames"]["load"][1:]  # after each tick (the first is the reset's)
-    assert len(loads) == len(jammed) == got["ticks"]
+    assert len(loads) == len(got["jammed"]) == got["ticks"]
     assert got["load_max"] == pytest.approx(max(loads), rel=1e-9)
     assert got["load_mean"] == pytest.approx(np.mean(loads), rel=1e-9)
-    assert got["jammed_ticks"] == sum(jammed)
+    assert got["jammed_ticks"] == sum(got["jammed"])
     # and they are the committed trial's
-    for k in ("seed", "bag_state", "success", "dropped", "outcome"):
-        assert got[k] == row[k], k
-    here = {k: v for k, v in machine().items() if k != "platform"}
-    there = {k: v for k, v in res.get("machine", {}).items() if k != "platform"}
-    if here == there:
-        for k in ("ticks", "jammed_ticks"):
-            assert got[k] == row[k], k
-        for k in ("progress", "load_max", "load_mean"):
-            assert got[k] == pytest.approx(row[k], rel=1e-6), k
+    summary = {k: got[k] for k in (*SAME, *TOLERANCE)}
+    assert off_tolerance(got, row) == [], (summary, row)
+
+
+def fastest_committed_trial() -> dict:
+    """D.eval.json's opened trial that took fewest ticks (the cheapest to rerun in full)."""
+    return committed_trials()[0][1]
+
+
+@pytest.mark.parametrize("other", ["A.pt", "D.pt, lstm.weight_hh_l0 x 1.1"])
+def test_another_model_fails_the_comparison(env, other):
+    """The tolerances still bite: the committed trial that the shipped D opened fastest (seed
+    1004 (i): 122 ticks, loads 7.03 / 6.53 N), rerun in full with another model, is outside them
+    (``off_tolerance`` names the fields). Swapped in: the released A (no tactility), measured
+    here at 193 ticks, 16 jammed ticks and loads 14.0 / 10.5 N (ticks, jammed ticks and both loads
+    off); and the shipped D with one weight tensor, the LSTM's recurrent weights, scaled by 1.1:
+    124 ticks, loads 8.02 / 7.00 N, 14 % and 7.3 % off, 3.5 and 1.8 times their tolerance (host
+    noise moved loads by at most 2.5 %). Smaller changes can hide in an easy trial: that tensor
+    x 1.05 was 6.7 % off in load_max only, and x 1.05 on the first conv layer, the LSTM's input
+    weights or its input bias stayed within the tolerances, as did x 1.01."""
+    row = fastest_committed_trial()
+    res = json.loads((CK / "D.eval.json").read_text())
+    if other == "A.pt":
+        source = CK / "A.pt"
     else:
-        for k in ("ticks", "jammed_ticks"):
-            assert abs(got[k] - row[k]) <= 2, k
-        assert got["progress"] == pytest.approx(row["progress"], abs=0.01)
-        for k in ("load_max", "load_mean"):
-            assert got[k] == pytest.approx(row[k], rel=0.03), k
+        source = load_checkpoint(CK / "D.pt")
+        source["model"]["lstm.weight_hh_l0"] = source["model"]["lstm.weight_hh_l0"] * 1.1
+    got = rerun(env, res, row["seed"], row["bag_state"], source=source)
+    assert off_tolerance(got, row), ({k: got[k] for k in (*SAME, *TOLERANCE)}, row)
+
+
+def save_trial(out: str, seed: int, bag_state: str, max_ticks: int):
+    """Run ``rerun`` of the shipped D in a simulator of its own and write its frames to
+    ``out``.npz and the rest of its summary to ``out``.json (what a second process runs)."""
+    from zipdpl.sim import UnzipEnv
+
+    env = UnzipEnv()
+    try:
+        res = json.loads((CK / "D.eval.json").read_text())
+        got = rerun(env, res, seed, bag_state, max_ticks=max_ticks)
+    finally:
+        env.close()
+    np.savez(f"{out}.npz", **{k: np.asarray(v) for k, v in got.pop("frames").items()})
+    Path(f"{out}.json").write_text(json.dumps(got))
+
+
+def trial_in_a_new_process(out: Path, seed: int, bag_state: str, max_ticks: int) -> dict:
+    """``save_trial`` in a fresh interpreter; its summary and frames, read back."""
+    code = (
+        f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); import test_shipped; "
+        f"test_shipped.save_trial({str(out)!r}, {seed}, {bag_state!r}, {max_ticks})"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=300)
+    got = json.loads(Path(f"{out}.json").read_text())
+    with np.load(f"{out}.npz") as f:
+        got["frames"] = {k: f[k] for k in f.files}
+    return got
+
+
+def test_a_trial_is_bit_identical_in_one_process_and_in_two(env, tmp_path):
+    """Exact determinism, where it holds: on one machine a trial of the shipped D (the committed
+    trial it opened fastest, cut at 60 ticks) run twice in this process, in the same simulator, and
+    once more in a fresh interpreter gives the same bits in every tick's image, tactility, joints,
+    action, load and progress, and the same summary. (Across hosts it does not hold:
+    ``test_shipped_model_reruns_its_committed_trials``.)"""
+    row = fastest_committed_trial()
+    res = json.loads((CK / "D.eval.json").read_text())
+    runs = [rerun(env, res, row["seed"], row["bag_state"], max_ticks=60) for _ in range(2)]
+    runs.append(trial_in_a_new_process(tmp_path / "trial", row["seed"], row["bag_state"], 60))
+    first = runs[0]
+    assert first["ticks"] == 60 and not first["success"]  # cut, not ended
+    for i, again in enumerate(runs[1:], 1):
+        for k in FRAMES:
+            a, b = np.asarray(first["frames"][k]), np.asarray(again["frames"][k])
+            assert a.shape == b.shape and a.dtype == b.dtype, (i, k)
+            assert np.array_equal(a, b), (i, k)  # the same bits (no NaN here: refused upstream)
+        for k in (*SAME, *TOLERANCE, "warnings", "jammed"):
+            assert again[k] == first[k], (i, k)
 
 
 def by_hand(rows) -> dict:

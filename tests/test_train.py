@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from tiny import tiny_checkpoint, tiny_config
+from tiny import assert_resume_is_exact, tiny_checkpoint, tiny_config
 
 import zipdpl.train as train_mod
 from zipdpl.checkpoint import load_checkpoint, model_from_checkpoint, save_checkpoint
@@ -34,21 +34,6 @@ def smt_floor(tc) -> float:
     p = np.exp(logits - logits.max(-1, keepdims=True))
     p /= p.sum(-1, keepdims=True)
     return float(-(p * np.log(np.maximum(p, 1e-300))).sum(-1).mean() / cfg.bins)
-
-
-def assert_resume_is_exact(whole: Path, tc, at: int):
-    """Run ``tc`` killed after epoch ``at``, resume it: its weights equal the unbroken run's
-    (checkpoint ``whole``) bit for bit."""
-
-    def kill(epoch, model, row):
-        if epoch == at:
-            raise KeyboardInterrupt
-
-    with pytest.raises(KeyboardInterrupt):
-        train(tc, progress_bar=False, on_epoch=kill)
-    _, resumed = train(tc, resume=True, progress_bar=False)
-    w1, w2 = load_checkpoint(whole)["model"], load_checkpoint(resumed)["model"]
-    assert all(torch.equal(w1[k], w2[k]) for k in w1)
 
 
 @pytest.mark.parametrize("joint_output", ["step", "angle"])
@@ -396,67 +381,6 @@ def test_windows_stay_in_the_demos_motion(demos, tmp_path):
     assert set(seen) == set(range(8))  # every start 0 .. 12 - 5 is drawn
 
 
-@pytest.mark.parametrize("variant", ["D", "B"])
-def test_burn_in_starts_each_window_from_the_trials_lstm_state(demos, tmp_path, variant):
-    """burn_in: a window starting at tick s starts from the LSTM state that the closed loop's
-    ``model.step`` reaches after ticks 0 .. s-1 of the demo (zeros at s = 0); training with it
-    resumes exactly, and it is refused without windows."""
-    from zipdpl.data import DemoDataset, find_demos
-    from zipdpl.model import DeepPredictiveModel
-    from zipdpl.train import burn_in_state
-
-    tc = tiny_config(demos, tmp_path / "run", variant)
-    torch.manual_seed(0)
-    model = DeepPredictiveModel(tc.model_config()).eval()
-    ds = DemoDataset(find_demos(demos), labels=tc.labels)
-    idx, starts = torch.tensor([4, 1, 2]), torch.tensor([7, 0, 1])
-    h, c = burn_in_state(model, ds, idx, starts, (0.0, 0.0), torch.Generator(), "cpu")
-    assert h.shape == c.shape == (1, 3, model.cfg.hidden)
-    assert not h[:, 1].any() and not c[:, 1].any()
-    with torch.no_grad():
-        for j in (0, 2):  # the closed loop: one tick at a time from a zero state
-            seq, state = ds.batch([int(idx[j])]), None
-            for t in range(int(starts[j])):
-                tac = seq["tactile"][:, t] if model.cfg.use_tactile else None
-                state = model.step(seq["image"][:, t], tac, seq["joints"][:, t], state).state
-            torch.testing.assert_close(h[:, j], state[0][:, 0], rtol=1e-5, atol=1e-6)
-            torch.testing.assert_close(c[:, j], state[1][:, 0], rtol=1e-5, atol=1e-6)
-
-    kw = dict(epochs=3, window=5, burn_in=True)
-    whole = tiny_checkpoint(demos, tmp_path / "whole", variant, **kw)
-    plain = tiny_checkpoint(demos, tmp_path / "plain", variant, epochs=3, window=5)
-
-    assert_resume_is_exact(whole, tiny_config(demos, tmp_path / "broken", variant, **kw), 1)
-    w0, w1 = load_checkpoint(plain)["model"], load_checkpoint(whole)["model"]
-    assert not all(torch.equal(w0[k], w1[k]) for k in w1)  # the states did change the training
-    with pytest.raises(ValueError, match="burn_in: needs windows"):
-        train(tiny_config(demos, tmp_path / "nowin", burn_in=True), progress_bar=False)
-
-
-def test_cosine_lr_per_epoch_and_exact_resume(demos, tmp_path, monkeypatch):
-    """lr_schedule="cosine": epoch e of E runs at lr (1 + cos(pi e / E)) / 2, counted in epochs
-    (not batches: 2 batches per epoch here), seen by Adam's steps; a resumed run is exact."""
-    seen = []
-    real = torch.optim.Adam.step
-
-    def spy(self, *a, **k):
-        seen.append(self.param_groups[0]["lr"])
-        return real(self, *a, **k)
-
-    monkeypatch.setattr(torch.optim.Adam, "step", spy)
-    kw = dict(epochs=4, lr=2e-3, lr_schedule="cosine")
-    whole = tiny_checkpoint(demos, tmp_path / "whole", **kw)
-    monkeypatch.undo()
-    by_hand = [1e-3 * (1 + np.cos(np.pi * e / 4)) for e in range(4)]  # 2e-3 x (1 + cos) / 2
-    np.testing.assert_allclose(seen, np.repeat(by_hand, 2), rtol=1e-12)
-    rows = read_log(whole.parent / "log.jsonl")
-    np.testing.assert_allclose([r["lr"] for r in rows], by_hand, rtol=1e-12)
-
-    assert_resume_is_exact(whole, tiny_config(demos, tmp_path / "broken", **kw), 2)
-    with pytest.raises(ValueError, match="lr_schedule: expected"):
-        train(tiny_config(demos, tmp_path / "bad", lr_schedule="step"), progress_bar=False)
-
-
 def test_a_run_saved_before_a_setting_existed_is_taken_for_what_it_did(demos, tmp_path):
     """A checkpoint without ``window_to_end`` (saved before the setting existed) was trained
     with all windows but the first at random: resuming it with the recipe's window_to_end=True
@@ -470,3 +394,64 @@ def test_a_run_saved_before_a_setting_existed_is_taken_for_what_it_did(demos, tm
         train(tiny_config(demos, tmp_path / "old", epochs=2, window=5), resume=True)
     train(dataclasses_replace(tc, epochs=2), resume=True, progress_bar=False)
     assert load_checkpoint(path)["epoch"] == 2
+
+
+def test_hooks_replace_the_forward_the_windows_and_the_lr(demos, tmp_path):
+    """``Hooks``: the loop trains on the windows the windows hook gives, in its order, runs each
+    batch through the forward hook (a ``Batch`` of those windows, noisy inputs beside clean
+    targets, the run's generator), sets Adam's lr from the lr hook per epoch, and records the
+    hooks' settings in the checkpoint; without hooks, the recipe's."""
+    from zipdpl.data import DemoDataset, find_demos
+    from zipdpl.train import Batch, Hooks, teacher_forcing
+
+    order = torch.tensor([5, 3, 1, 0, 2, 4])
+    seen = []
+
+    def windows(tc, dataset, gen):
+        assert isinstance(dataset, DemoDataset) and len(dataset) == 6
+        return order, torch.tensor([0, 1, 2, 3, 4, 5])
+
+    def forward(model, batch):
+        assert isinstance(batch, Batch) and model.training
+        seen.append(batch)
+        return teacher_forcing(model, batch)
+
+    hooks = Hooks(
+        forward=forward,
+        windows=windows,
+        lr=lambda tc, epoch: 1e-3 * (epoch + 1),
+        settings={"lr_schedule": "by hand"},  # a name checkpoint.ABSENT_MEANS knows
+    )
+    tc = tiny_config(demos, tmp_path / "hooked", epochs=2, window=5)
+    _, path = train(tc, progress_bar=False, hooks=hooks)
+    assert len(seen) == 4  # 6 windows in batches of 3, 2 epochs
+    ds = DemoDataset(find_demos(demos), labels=tc.labels)
+    for i, b in enumerate(seen):
+        idx, starts = order[3 * (i % 2) : 3 * (i % 2) + 3], torch.arange(6)[3 * (i % 2) :][:3]
+        assert torch.equal(b.items, idx) and torch.equal(b.starts, starts)
+        clean = ds.batch(idx, starts, 5)
+        assert all(torch.equal(b.targets[k], clean[k]) for k in clean)
+        assert b.inputs["joints"].shape == (3, 5, 8)
+        assert not torch.equal(b.inputs["joints"], clean["joints"])  # the input noise
+        assert torch.equal(b.inputs["tactile"], clean["tactile"])  # tactility stays clean
+        assert b.noise == (tc.image_noise, tc.joints_noise) and b.dataset.files == ds.files
+        assert isinstance(b.generator, torch.Generator)
+    rows = read_log(tmp_path / "hooked" / "log.jsonl")
+    assert [r["lr"] for r in rows] == pytest.approx([1e-3, 2e-3])
+    assert load_checkpoint(path)["train_config"]["lr_schedule"] == "by hand"
+    with pytest.raises(ValueError, match="changed settings .*lr_schedule"):
+        train(dataclasses_replace(tc, epochs=3), resume=True, progress_bar=False)
+    # without hooks: the recipe (constant lr, no setting recorded beyond TrainConfig's fields)
+    _, plain = train(tiny_config(demos, tmp_path / "plain", epochs=2), progress_bar=False)
+    assert [r["lr"] for r in read_log(tmp_path / "plain" / "log.jsonl")] == [tc.lr, tc.lr]
+    assert "lr_schedule" not in load_checkpoint(plain)["train_config"]
+
+
+def test_resuming_without_a_hook_whose_setting_is_unlisted_is_refused(demos, tmp_path):
+    """A study's setting that ``checkpoint.ABSENT_MEANS`` does not list still counts: a run that
+    recorded it is not resumed without it."""
+    from zipdpl.train import Hooks
+
+    tiny_checkpoint(demos, tmp_path, epochs=1, hooks=Hooks(settings={"new_study": 1.0}))
+    with pytest.raises(ValueError, match="changed settings .*new_study"):
+        train(tiny_config(demos, tmp_path, epochs=2), resume=True, progress_bar=False)

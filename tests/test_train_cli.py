@@ -1,12 +1,17 @@
 """The train command's flags come from TrainConfig: one default and one help text per setting,
-and a flag the user typed wins over --full and over the fast mode."""
+and a flag the user typed wins over --full and over the fast mode; the research commands are the
+train command with a study's hooks."""
 
 import dataclasses
 
 import pytest
+from tiny import TINY
 
+from zipdpl.checkpoint import load_checkpoint
 from zipdpl.cli import field_docs
-from zipdpl.train import FAST_EPOCHS, FULL, TrainConfig, config_from_args, parser
+from zipdpl.model import ModelConfig
+from zipdpl.train import TrainConfig
+from zipdpl.train_cli import FAST_EPOCHS, FULL, FULL_MODEL, config_from_args, parser
 
 
 def test_every_field_is_a_flag_with_its_docstring_as_help():
@@ -42,8 +47,17 @@ def test_full_sets_the_papers_setting_and_typed_flags_win(monkeypatch):
     monkeypatch.delenv("ZIPDPL_FAST", raising=False)
     tc, _ = config_from_args(["--full"])
     assert {k: getattr(tc, k) for k in FULL} == FULL
+    # the model's part: the paper's joint output, the paper's model D
+    assert FULL_MODEL == {"joint_output": "angle"} and tc.overrides == FULL_MODEL
+    assert tc.model_config() == ModelConfig(joint_output="angle")
+    assert tc.name() == "D+joint_output=angle"
     tc, _ = config_from_args(["--full", "--joint-loss", "per_joint", "--epochs", "5"])
     assert (tc.joint_loss, tc.epochs, tc.alpha_end_epoch) == ("per_joint", 5, 1000)
+    tc, _ = config_from_args(["--full", "--set", "joint_output=step", "--set", "num_points=8"])
+    assert tc.overrides == {"joint_output": "step", "num_points": 8}
+    assert tc.name() == "D+num_points=8"
+    # without --full: the recipe's model
+    assert config_from_args([])[0].model_config() == ModelConfig()
 
 
 def test_fast_mode_shrinks_only_what_was_not_typed(monkeypatch, capsys):
@@ -62,7 +76,7 @@ def test_fast_mode_shrinks_only_what_was_not_typed(monkeypatch, capsys):
         (["--variant", "Z"], "Z"),
         (["--set", "num_points"], "FIELD=VALUE"),
         (["--epochs", "many"], "epochs"),
-        (["--joint-loss", "mse"], "joint_loss"),
+        (["--joint-loss", "mse"], "--joint-loss: expected"),
     ],
 )
 def test_bad_flags_are_refused_before_any_work(argv, what, capsys, monkeypatch):
@@ -70,3 +84,32 @@ def test_bad_flags_are_refused_before_any_work(argv, what, capsys, monkeypatch):
     with pytest.raises(SystemExit) as e:
         config_from_args(argv)
     assert e.value.code == 2 and what in capsys.readouterr().err
+
+
+def _tiny_argv(demos, out, epochs=1):
+    sets = [f"{k}={','.join(map(str, v)) if isinstance(v, tuple) else v}" for k, v in TINY.items()]
+    argv = ["--data", str(demos), "--out", str(out), "--epochs", str(epochs), "--val", "0"]
+    argv += ["--batch-size", "3", "--threads", "1", "--window", "5"]
+    return argv + [x for s in sets for x in ("--set", s)]
+
+
+@pytest.mark.parametrize(
+    "command, flags, recorded",
+    [
+        ("train", [], {}),
+        ("burn-in", [], {"burn_in": True}),
+        ("feedback", ["--feedback", "0.5"], {"feedback": 0.5}),
+        ("cosine-lr", [], {"lr_schedule": "cosine"}),
+    ],
+)
+def test_the_research_commands_train_with_their_hooks(demos, tmp_path, command, flags, recorded):
+    """``python -m zipdpl COMMAND`` + train flags: the run's checkpoint records the study's
+    settings (and the plain train command none of them); the train flags reach the run."""
+    from zipdpl.__main__ import main
+
+    run = tmp_path / command
+    assert main([command, *flags, *_tiny_argv(demos, run)]) == 0
+    saved = load_checkpoint(run / "checkpoint.pt")["train_config"]
+    assert {k: saved[k] for k in recorded} == recorded
+    assert not {"burn_in", "feedback", "lr_schedule"} - set(recorded) & set(saved)
+    assert (saved["epochs"], saved["window"], saved["overrides"]["hidden"]) == (1, 5, 16)

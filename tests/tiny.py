@@ -22,10 +22,13 @@ def make_tiny_demos(folder, n: int = 6, ticks: int = TICKS) -> Path:
     return folder
 
 
-def tiny_config(data, out, variant: str = "D", **kw) -> TrainConfig:
+def tiny_config(data, out, variant: str = "D", joint_output=None, **kw) -> TrainConfig:
+    """A tiny run of ``variant`` (``joint_output``: "angle" or "step" in its overrides; None:
+    the model's default); ``kw``: other TrainConfig fields."""
+    overrides = dict(TINY) if joint_output is None else {**TINY, "joint_output": joint_output}
     base = dict(
         variant=variant,
-        overrides=dict(TINY),
+        overrides=overrides,
         data=str(data),
         out=str(out),
         epochs=3,
@@ -40,9 +43,30 @@ def tiny_config(data, out, variant: str = "D", **kw) -> TrainConfig:
     return TrainConfig(**base)
 
 
-def tiny_checkpoint(data, out, variant: str = "D", **kw) -> Path:
-    _, path = train(tiny_config(data, out, variant, **kw), progress_bar=False)
+def tiny_checkpoint(data, out, variant: str = "D", hooks=None, **kw) -> Path:
+    """Train ``tiny_config(data, out, variant, **kw)`` with ``hooks`` (``zipdpl.train.Hooks``);
+    returns its checkpoint's path."""
+    _, path = train(tiny_config(data, out, variant, **kw), progress_bar=False, hooks=hooks)
     return path
+
+
+def assert_resume_is_exact(whole: Path, tc, at: int, hooks=None):
+    """Run ``tc`` (with ``hooks``) killed after epoch ``at``, resume it: its weights equal the
+    unbroken run's (checkpoint ``whole``) bit for bit."""
+    import pytest
+    import torch
+
+    from zipdpl.checkpoint import load_checkpoint
+
+    def kill(epoch, model, row):
+        if epoch == at:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(tc, progress_bar=False, on_epoch=kill, hooks=hooks)
+    _, resumed = train(tc, resume=True, progress_bar=False, hooks=hooks)
+    w1, w2 = load_checkpoint(whole)["model"], load_checkpoint(resumed)["model"]
+    assert all(torch.equal(w1[k], w2[k]) for k in w1)
 
 
 B, T = 2, 5  # batch and sequence length of the model tests' random inputs

@@ -4,7 +4,7 @@ Commands:
   bench model    speed of the model blocks (docs/model.md)
   bench sim      speed of the simulator (docs/simulation.md)
   collect        record scripted demonstrations (docs/simulation.md)
-  train          train a model on demonstrations (zipdpl/train.py)
+  train          train a model on demonstrations (zipdpl/train.py, zipdpl/train_cli.py)
   evaluate       closed-loop trials: the paper's Tables I and II (zipdpl/evaluate.py)
   fit            a model's teacher-forced command error on the expert's trials (zipdpl/fit.py)
   reproduce      the ablation A-E: Tables I and II in docs/results.md (zipdpl/reproduce.py)
@@ -14,12 +14,16 @@ research (measured, not adopted: docs/research-log.md; code in zipdpl/research/)
   blend          rollouts of a trained policy that the expert corrects, a DAgger round
   dart           noisy demonstrations that the expert corrects (DART)
   noise          how precise the commands must be: the expert with noisy arm targets
+  smoothing      closed-loop trials with the arm's steps low-passed (evaluate's flags and tables)
+  burn-in        train with each window's LSTM state from the ticks before it
+  feedback       train on a share of the model's own joint predictions
+  cosine-lr      train with a cosine learning rate
 """
 
 import sys
 
 CORE = ("bench", "collect", "train", "evaluate", "fit", "reproduce", "demo")
-RESEARCH = ("blend", "dart", "noise")
+RESEARCH = ("blend", "dart", "noise", "smoothing", "burn-in", "feedback", "cosine-lr")
 
 
 def main(argv=None) -> int:
@@ -33,7 +37,7 @@ def main(argv=None) -> int:
     elif command == "collect":
         from zipdpl.sim.collect import main as run
     elif command == "train":
-        from zipdpl.train import main as run
+        from zipdpl.train_cli import main as run
     elif command == "evaluate":
         from zipdpl.evaluate import main as run
     elif command == "fit":
@@ -49,6 +53,14 @@ def main(argv=None) -> int:
         from zipdpl.research.dart import main as run
     elif command == "noise":
         from zipdpl.research.noise import main as run
+    elif command == "smoothing":
+        from zipdpl.research.smoothing import main as run
+    elif command == "burn-in":
+        from zipdpl.research.burn_in import main as run
+    elif command == "feedback":
+        from zipdpl.research.feedback import main as run
+    elif command == "cosine-lr":
+        from zipdpl.research.cosine_lr import main as run
     else:
         print(
             f"zipdpl: unknown command {command!r}; expected one of: {', '.join(CORE)}; "

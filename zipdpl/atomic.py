@@ -13,7 +13,9 @@ between the write and the rename (``kill -9``, a power cut) can still leave one 
 ``is_temporary`` recognises it, and ``zipdpl.data.find_demos`` skips and reports it.
 
 ``check_writable`` refuses an output path that cannot be written (a folder, a path under a
-file, a folder without write permission), for commands to call before the long work.
+file, a folder without write permission), ``check_folder`` an output folder that cannot be made
+or written, and ``check_distinct`` an output that is one of the inputs or another output (it
+would replace it), for commands to call before the long work.
 """
 
 import os
@@ -76,3 +78,46 @@ def check_writable(name: str, path) -> Path:
     if not os.access(folder, os.W_OK | os.X_OK):
         raise ValueError(f"{name}: cannot write {path}: no permission to write in {folder}")
     return path
+
+
+def check_folder(name: str, path) -> Path:
+    """Refuse an output folder ``path`` that cannot hold new files, naming the argument ``name``:
+    an existing file, a path below a file, or a folder without write permission (its own, or the
+    nearest existing folder's above it). Nothing is created."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"{name}: {path} is a file; expected a folder (or a new folder's name)")
+    folder = path
+    while not folder.exists():  # the nearest folder that exists ("/" always does)
+        folder = folder.parent
+    if not folder.is_dir():
+        raise ValueError(f"{name}: cannot make the folder {path}: {folder} is a file")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise ValueError(f"{name}: cannot write in {path}: no permission to write in {folder}")
+    return path
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    if a.resolve() == b.resolve():  # ./m.pt and m.pt, a symbolic link and its target
+        return True
+    try:
+        return os.path.samefile(a, b)  # hard links
+    except OSError:  # one does not exist (yet)
+        return False
+
+
+def check_distinct(outputs: dict, inputs: dict | None = None):
+    """Refuse an output that is one of the ``inputs`` (writing it would replace that input) or
+    the same file as another output (the second would replace the first). ``outputs``,
+    ``inputs``: {argument name: path}, e.g. {"--json": "m.pt"}, {"--checkpoint": "m.pt"}."""
+    seen = [(name, Path(p), "input") for name, p in (inputs or {}).items() if p is not None]
+    for name, p in outputs.items():
+        if p is None:
+            continue
+        for other, q, kind in seen:
+            if _same_file(Path(p), q):
+                raise ValueError(
+                    f"{name}: {p} is the {kind} of {other} ({q}); writing it would replace "
+                    f"{'that input' if kind == 'input' else 'the first'}: expected another file"
+                )
+        seen.append((name, Path(p), "output"))

@@ -7,9 +7,10 @@ the shipped checkpoint (or ``--checkpoint``); median and 95th percentile over 20
 torch's default threads and with one thread (as evaluation workers run).
 
 ``bench model`` measures, on the machine it runs on, with random inputs at the paper's sizes:
-- one training epoch of a variant (default D): 36 sequences x 200 steps in batches of 18,
-  forward + backward + Adam step, with the model's sequence ``forward`` (CNNs over all frames at
-  once, only the LSTM stepping through time);
+- one training epoch of a variant (default D) with the recipe's settings: 36 sequences x 200
+  steps cut into the recipe's 100-tick windows, in batches of 18, each through the trainer's own
+  update (forward, combined loss, backward, Adam step), with the model's sequence ``forward``
+  (CNNs over all frames at once, only the LSTM stepping through time);
 - the same epoch running the model step by step (``step`` inside a loop over time, backward through
   the whole unrolled sequence), the way many spatial-attention trainers are written, and the ratio;
 - the closed-loop latency of one ``step`` (batch 1, no gradient);
@@ -35,7 +36,6 @@ import torch
 
 from zipdpl.atomic import check_writable, write_text
 from zipdpl.checks import check_int
-from zipdpl.losses import combined_loss
 from zipdpl.model import VARIANTS, DeepPredictiveModel, ModelOutput, count_parameters
 from zipdpl.perf import keep_freed_memory
 
@@ -65,25 +65,38 @@ def _stepwise_forward(model, image, tactile, joints):
 
 
 def time_epoch(variant="D", sequences=36, steps=200, batch=18, stepwise=False, seed=0):
-    """Seconds for one training epoch (forward + backward + Adam over all batches)."""
+    """Seconds for one training epoch of the recipe (``zipdpl.train.TrainConfig``'s defaults: its
+    windows, labels, joint output and loss weights) on random data: every batch through the
+    trainer's own ``update`` (forward, combined loss, backward, Adam). ``stepwise``: the forward
+    hook runs ``model.step`` in a loop over time instead of the sequence ``forward``."""
+    from zipdpl.train import Batch, TrainConfig, update
+
+    tc = TrainConfig(variant=variant)
+    cfg = tc.model_config()
     torch.manual_seed(seed)
-    cfg = VARIANTS[variant]
     model = DeepPredictiveModel(cfg)
-    opt = torch.optim.Adam(model.parameters(), lr=1e-3, betas=(0.9, 0.999))
+    opt = torch.optim.Adam(model.parameters(), lr=tc.lr, betas=tc.betas)
     g = torch.Generator().manual_seed(seed)
-    batches = [_random_batch(cfg, batch, steps, g) for _ in range(max(1, sequences // batch))]
-    smt = getattr(model, "smt", None)
+    window = tc.window or steps
+    windows = sequences * max(1, steps // window)  # the windows the recipe cuts in an epoch
+    batches = []
+    for i in range(0, windows, batch):
+        n = min(batch, windows - i)
+        image, tactile, joints = _random_batch(cfg, n, window, g)
+        data = {"image": image, "tactile": tactile, "joints": joints, "joints_target": joints}
+        items = torch.zeros(n, dtype=torch.long)
+        batches.append(Batch(data, data, items, items, None, g, (0.0, 0.0)))
+    forward = _stepwise_hook if stepwise else None  # None: the trainer's teacher forcing
+    alpha, weight = tc.schedule()(0), tc.joints_weight()
     t0 = time.perf_counter()
-    for image, tactile, joints in batches:
-        if stepwise:
-            out = _stepwise_forward(model, image, tactile, joints)
-        else:
-            out = model(image, tactile, joints)
-        loss = combined_loss(out, image, tactile, joints, alpha=1e-4, smt=smt).total
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
+    for b in batches:
+        update(model, opt, b, alpha, weight, forward)
     return time.perf_counter() - t0
+
+
+def _stepwise_hook(model, batch):
+    x = batch.inputs
+    return _stepwise_forward(model, x["image"], x["tactile"], x["joints"])
 
 
 @torch.no_grad()

@@ -16,11 +16,12 @@ A checkpoint is a dict of plain tensors and Python values (``torch.save``), read
 - ``optimizer``, ``rng``, ``torch_rng``: the states a resumed run needs, dropped by
   ``release_checkpoint`` (a third of the size; what is committed and what the policy loads).
 
-``load_checkpoint`` checks what it reads before anything uses it, and names the file and the key
-in every refusal: a file that is not torch's zip format, one holding Python objects beyond
-tensors and plain values (never loaded: a pickle can run code), a ``model`` that is not a dict of
-finite tensors, a ``command_offset`` that is not 8 finite values, a ``variant`` that its
-``config`` contradicts (labelled A, configured as D).
+``load_checkpoint`` checks what it reads before anything uses it, and names the file and the key in
+every refusal: a file that is not torch's zip format, one whose bytes fail the zip's CRC-32 checks
+(damaged after it was written: torch.load itself would read a flipped byte as a wrong weight), one
+holding Python objects beyond tensors and plain values (never loaded: a pickle can run code), a
+``model`` that is not a dict of finite floating-point tensors, a ``command_offset`` that is not 8
+finite values, a ``variant`` that its ``config`` contradicts (labelled A, configured as D).
 
 Plumbing, not the paper's method.
 """
@@ -35,7 +36,7 @@ import torch
 
 from zipdpl.atomic import atomic_path
 from zipdpl.data import Bounds
-from zipdpl.model import VARIANTS, DeepPredictiveModel, ModelConfig
+from zipdpl.model import VARIANTS, DeepPredictiveModel, ModelConfig, model_name
 
 RUN_CHECKPOINT = "checkpoint.pt"  # the file name of the latest checkpoint in a run folder
 SHIPPED = Path(__file__).resolve().parents[1] / "data" / "sample" / "checkpoints" / "D.pt"
@@ -51,12 +52,18 @@ def config_to_dict(cfg: ModelConfig) -> dict:
     return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(cfg).items()}
 
 
+ABSENT_CONFIG = {"joint_output": "angle"}
+"""ModelConfig fields added after checkpoints were saved, and what a checkpoint without one did
+(before ``joint_output`` there was only the paper's angle output)."""
+
+
 def config_from_dict(d: dict) -> ModelConfig:
     """The ``ModelConfig`` stored by ``config_to_dict``; unknown fields are refused."""
     names = {f.name for f in dataclasses.fields(ModelConfig)}
     unknown = set(d) - names
     if unknown:
         raise ValueError(f"checkpoint: unknown model config fields {sorted(unknown)}")
+    d = {**ABSENT_CONFIG, **d}
     return ModelConfig(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()})
 
 
@@ -79,6 +86,19 @@ def load_checkpoint(path, map_location="cpu") -> dict:
         raise ValueError(
             f"{path}: not a readable zipdpl checkpoint (corrupted, truncated or foreign): not the "
             f"zip archive that torch.save writes (it begins {head!r})"
+        )
+    try:  # torch.load does not check the zip's CRCs: a flipped byte would load as a wrong weight
+        with zipfile.ZipFile(path) as z:
+            damaged = z.testzip()  # reads each member once: a small cost beside torch.load
+    except Exception as e:  # a member that cannot be read at all
+        raise ValueError(
+            f"{path}: not a readable zipdpl checkpoint (corrupted, truncated or foreign): {e}"
+        ) from None
+    if damaged is not None:
+        raise ValueError(
+            f"{path}: corrupted: its member {damaged!r} fails the zip's CRC-32 check (its bytes "
+            "changed after torch.save wrote them: a damaged disk, copy or download, or an edit); "
+            "copy it again or train it again"
         )
     try:
         ckpt = torch.load(path, map_location=map_location, weights_only=True)
@@ -124,7 +144,12 @@ def check_contents(ckpt, path="checkpoint") -> dict:
             f"{type(weights).__name__}"
         )
     for k, v in weights.items():
-        if v.dtype.is_floating_point and not torch.isfinite(v).all():
+        if not v.dtype.is_floating_point:  # load_state_dict would cast it without a word
+            raise ValueError(
+                f"{path}: weights {k!r} are stored as {v.dtype}; expected floating point (float32, "
+                "as training writes them): an altered checkpoint"
+            )
+        if not torch.isfinite(v).all():
             raise ValueError(f"{path}: weights {k!r} contain NaN or inf")
     if not isinstance(ckpt["bounds"], dict):
         raise ValueError(f"{path}: 'bounds' should be a dict of tensors")
@@ -163,6 +188,51 @@ def _check_variant(ckpt: dict, path):
             )
 
 
+ABSENT_MEANS = {
+    "window_to_end": False,
+    "burn_in": False,
+    "lr_schedule": "constant",
+    "feedback": 0.0,
+}
+"""Training settings that a checkpoint's ``train_config`` may lack, and what a run without them
+did: ``window_to_end`` was added after runs were saved; the others are studies
+(zipdpl/research/) whose hooks record them, and a run that records none used none."""
+RESUME_FREE = ("epochs", "device", "threads", "out")
+"""Training settings that a resumed run may change."""
+MOVED_TO_CONFIG = ("joint_output",)
+"""Settings that older runs kept in ``train_config`` and that the model's config holds now
+(compared there)."""
+
+
+def check_resumable(ckpt: dict, path, record: dict, defaults: dict, data) -> None:
+    """Refuse to resume the run of checkpoint ``ckpt`` (read from ``path``) as the run that
+    ``record`` describes (``variant``, ``config``, ``train_config`` and ``scene_version`` as
+    ``zipdpl.train`` writes them; ``defaults``: ``TrainConfig()``'s fields, what a setting that
+    the saved run lacks meant then; ``data``: the demo folder, for messages) unless it is the same
+    run: the same model, the same settings except ``RESUME_FREE``, demos of the same scene."""
+    if "optimizer" not in ckpt:
+        raise ValueError(f"{path}: a released checkpoint (no optimizer state) cannot resume")
+    saved_cfg, cfg = config_from_dict(ckpt["config"]), config_from_dict(record["config"])
+    if saved_cfg != cfg or ckpt["variant"] != record["variant"]:
+        raise ValueError(
+            f"{path}: the run there is variant {ckpt['variant']} with {saved_cfg.differences()}; "
+            f"you asked for variant {record['variant']} with {cfg.differences()}: use another "
+            "--out or the same settings"
+        )
+    saved = {**defaults, **ABSENT_MEANS, **ckpt.get("train_config", {})}
+    now = {**ABSENT_MEANS, **record["train_config"]}
+    keys = (set(now) | set(saved)) - set(RESUME_FREE) - set(MOVED_TO_CONFIG)
+    changed = {k: (saved.get(k), now.get(k)) for k in sorted(keys) if saved.get(k) != now.get(k)}
+    if changed:
+        raise ValueError(f"{path}: cannot resume with changed settings {changed} (saved, asked)")
+    if ckpt.get("scene_version") != record["scene_version"]:
+        raise ValueError(
+            f"{path}: the run there trained on demos of scene version "
+            f"{ckpt.get('scene_version')!r}, {data} holds scene version "
+            f"{record['scene_version']!r}: use another --out, or --overwrite to start again"
+        )
+
+
 def release_checkpoint(src, dst) -> Path:
     """Copy a checkpoint without its optimizer and random-generator states: a third of the size,
     for committing and for the policy (``python -m zipdpl train ... --release DST``); a released
@@ -197,9 +267,7 @@ def model_from_checkpoint(ckpt: dict, path="checkpoint") -> tuple[DeepPredictive
 def checkpoint_name(ckpt: dict) -> str:
     """The model a checkpoint holds: "D", or "D+num_points=8" for a changed variant
     (``zipdpl.model.model_name``: the paper's own form is "D+joint_output=angle")."""
-    from zipdpl.model import model_name
-
-    return model_name(ckpt["variant"], config_from_dict(ckpt["config"]))
+    return model_name(config_from_dict(ckpt["config"]))
 
 
 def as_checkpoint(source) -> tuple[dict, str]:

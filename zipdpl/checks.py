@@ -49,6 +49,23 @@ def check_int(name: str, value, minimum: int = 1, none: bool = False, what: str 
     return value
 
 
+MAX_SEED = 2**63 - 1
+"""The largest seed: numpy's int64, as a demo file stores its seed (a larger one would be refused
+only when the demo is saved, after its episode)."""
+
+
+def check_seed(name: str, seed, count: int = 1) -> int:
+    """Check that ``seed`` is an int >= 0 whose ``count`` seeds (seed .. seed + count - 1, those
+    a command may use) stay within ``MAX_SEED``."""
+    check_int(name, seed, 0)
+    if seed + count - 1 > MAX_SEED:
+        raise ValueError(
+            f"{name}: expected an integer from 0 to {MAX_SEED - count + 1} (the {count} seeds "
+            f"from it must fit in an int64, as demo files store them), got {seed}"
+        )
+    return seed
+
+
 def check_positive_int(name: str, value) -> int:
     """Check that ``value`` is an int >= 1 (bins, attention points, sizes)."""
     return check_int(name, value, 1)

@@ -56,6 +56,17 @@ SCALAR_FIELDS = {
 #: the numpy dtype kinds each scalar type may be stored as (a bool is not read from a string)
 _SCALAR_KINDS = {str: ("U", "a string"), int: ("iu", "an integer"), bool: ("b", "a bool")}
 _SCALAR_KINDS[float] = ("iuf", "a number")
+JOINT_RANGE = (
+    np.append(-np.deg2rad([170.0, 120.0, 170.0, 120.0, 170.0, 120.0, 175.0]), 0.0),
+    np.append(np.deg2rad([170.0, 120.0, 170.0, 120.0, 170.0, 120.0, 175.0]), 0.085),
+)
+"""(lo, hi), (8,) each: the range of the 7 arm joints (rad: the iiwa 14's limits, as in
+sim/iiwa14_gripper.xml) and of the gripper opening (m: the 2F-85's stroke), which the simulator
+clips its targets to; a demo's joints, commands and labels lie within it (``JOINT_SLACK``)."""
+JOINT_SLACK = 0.05
+"""rad (m for the gripper): how far beyond ``JOINT_RANGE`` a demo's joints may read (the limits
+are soft constraints; the simulator's observation space leaves the same margin)."""
+JOINT_NAMES = (*(f"joint{i}" for i in range(1, 8)), "gripper")
 MAX_TICKS = 10_000
 """Most ticks a demo may hold (500 s at 20 Hz; the paper's are 200): a bound on the memory a file
 can ask for (its images: 123 MB) whatever its headers claim."""
@@ -367,6 +378,39 @@ def demo_labels(demo: dict, labels: str = "next_joints") -> np.ndarray:
     return y
 
 
+def check_trainable(path, demo: dict):
+    """Refuse a demo (``load_demo``'s dict, read from ``path``) that would teach the model
+    something wrong without a word: a failed one (``success`` False) that holds no labels of its
+    own (a blended rollout's ``joints_target``, the expert's corrections, makes even a timed-out
+    rollout a lesson), joints, commands or labels beyond the joints' range (``JOINT_RANGE``), or
+    fewer than 2 ticks (a prediction of t + 1 needs a t + 1)."""
+    if not demo["success"] and "joints_target" not in demo:
+        raise ValueError(
+            f"{path}: a failed demo (success False, progress {demo['final_progress']:.2f}): "
+            "training on it would teach the failure; expected successful demos only (python -m "
+            "zipdpl collect keeps only those)"
+        )
+    lo, hi = JOINT_RANGE[0] - JOINT_SLACK, JOINT_RANGE[1] + JOINT_SLACK
+    for k in ("joints", "action", "joints_target"):
+        if k not in demo:
+            continue
+        x = demo[k]
+        out = (x < lo) | (x > hi)  # (T, 8)
+        if out.any():
+            t, j = (int(i[0]) for i in np.nonzero(out))
+            raise ValueError(
+                f"{path}: field {k!r} holds {float(x[t, j]):.4g} for {JOINT_NAMES[j]} at tick "
+                f"{t}, beyond its range [{lo[j]:.4g}, {hi[j]:.4g}] ({'m' if j == 7 else 'rad'}): "
+                "not a motion of the robot"
+            )
+    ticks = len(demo["joints"])
+    if ticks < 2:
+        raise ValueError(
+            f"{path}: a demo of {ticks} tick{'' if ticks == 1 else 's'}; expected at least 2 "
+            "ticks (the model learns to predict tick t + 1 from tick t)"
+        )
+
+
 class DemoDataset(torch.utils.data.Dataset):
     """Demo sequences scaled to [0, 1], for training: ``dataset[i]`` is a dict of
     ``image`` (T, 3, 64, 64), ``tactile`` (T, 6, 4, 4) and ``joints`` (T, 8), float32.
@@ -376,7 +420,17 @@ class DemoDataset(torch.utils.data.Dataset):
     trainer uses; images stay uint8 in memory until then: 36 demos take 88 MB).
     """
 
-    def __init__(self, files, bounds: Bounds | None = None, labels: str = "next_joints"):
+    def __init__(
+        self,
+        files,
+        bounds: Bounds | None = None,
+        labels: str = "next_joints",
+        allow_other_scene: bool = False,
+    ):
+        """``allow_other_scene=True``: train on demos recorded on another scene version than
+        the simulator's (``zipdpl.sim.env.SCENE_VERSION``) on purpose; refused otherwise, as
+        are demos of mixed versions, failed demos and joints beyond their range
+        (``check_trainable``)."""
         if labels not in LABELS:
             raise ValueError(f"labels: expected one of {LABELS}, got {labels!r}")
         self.files = [Path(f) for f in files]
@@ -384,6 +438,8 @@ class DemoDataset(torch.utils.data.Dataset):
             raise ValueError("DemoDataset: no demo files given")
         demos = [load_demo(f) for f in self.files]
         first = demos[0]
+        for f, d in zip(self.files, demos, strict=True):
+            check_trainable(f, d)
         for f, d in zip(self.files[1:], demos[1:], strict=True):
             for k in ("image", "tactile", "joints"):
                 if d[k].shape != first[k].shape:
@@ -396,6 +452,16 @@ class DemoDataset(torch.utils.data.Dataset):
                     f"{f}: recorded with scene version {d['scene_version']!r}, "
                     f"{self.files[0].name} with {first['scene_version']!r}: re-collect the demos"
                 )
+        from zipdpl.sim.env import SCENE_VERSION  # here: the demo-file functions need no MuJoCo
+
+        if first["scene_version"] != SCENE_VERSION and not allow_other_scene:
+            raise ValueError(
+                f"{self.files[0]}: the simulator is scene version {SCENE_VERSION!r}, and this "
+                f"demo (like the others) holds scene version {first['scene_version']!r}: "
+                "recorded on another simulator, it would teach motions this one does not "
+                "reward. Re-collect the demos (python -m zipdpl collect), or pass "
+                "allow_other_scene=True to train on them on purpose"
+            )
         self.bounds = bounds if bounds is not None else Bounds.fit(demos)
         self.bag_states = [d["bag_state"] for d in demos]
         self.seeds = [d["seed"] for d in demos]

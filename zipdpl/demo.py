@@ -24,13 +24,12 @@ import argparse
 import json
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-from zipdpl.atomic import write_text
+from zipdpl.atomic import check_folder, write_text
 from zipdpl.checkpoint import SHIPPED
-from zipdpl.checks import check_int
+from zipdpl.checks import check_int, check_seed
 from zipdpl.fastmode import flag_or_pick
 from zipdpl.sim.bag_states import BAG_STATES
 from zipdpl.sim.env import CONTROL_HZ
@@ -170,7 +169,8 @@ def demo(
     from zipdpl.sim import UnzipEnv
     from zipdpl.sim.expert import ScriptedExpert
 
-    out = Path(out)
+    check_seed("seed", seed)
+    out = check_folder("out", out)
     out.mkdir(parents=True, exist_ok=True)
     warmup_ticks = WARMUP_TICKS if warmup_ticks is None else warmup_ticks
     policy = Policy.from_checkpoint(checkpoint, warmup_ticks=warmup_ticks)
@@ -237,6 +237,8 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.time()
     try:
         check_int("--max-ticks", max_ticks, 1, none=True, what="ticks")
+        check_seed("--seed", a.seed)
+        check_folder("--out", a.out)
         res = demo(
             a.checkpoint, a.out, a.seed, max_ticks, html=not a.no_html, warmup_ticks=a.warmup
         )

@@ -16,21 +16,36 @@ bag state beside the success rates. Seeds: trial k of every state uses seed
 of each trial's average load (N, the force of the pads on the puller), as the paper reports "max"
 and "avg". ``--workers`` runs trials in parallel processes (one torch thread each). They are
 spawned, so ``evaluate(..., workers=2)`` must be called from a script file, a notebook or the
-command line, not from code piped into ``python -`` (spawned workers re-import ``__main__``).
+command line, not from code piped into ``python -`` (spawned workers re-import ``__main__``), and
+they end with the process that started them, however it ends (zipdpl/lifeline.py).
+
+Refused before the first trial: a checkpoint trained on demos of another scene version than the
+simulator's (``--allow-other-scene`` evaluates it on purpose), a bag state named twice, and an
+output (``--json``, ``--csv``) that is the checkpoint, another output or a path that cannot be
+written. Should an output still fail after the trials (a full disk), the results are written to a
+file in the temporary folder instead, and the message says where.
+
+``policy_wrapper`` (``evaluate()`` only) wraps each worker's ``Policy`` in a controller of one's
+own, e.g. a study's (``python -m zipdpl smoothing``: zipdpl/research/smoothing.py).
 """
 
 import argparse
 import csv
+import functools
 import json
 import multiprocessing as mp
+import os
+import pickle
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
 import zipdpl
-from zipdpl.atomic import atomic_path, check_writable
+from zipdpl.atomic import atomic_path, check_distinct, check_writable
 from zipdpl.checks import check_int
 from zipdpl.fastmode import flag_or_pick
 from zipdpl.sim.bag_states import BAG_STATES
@@ -39,14 +54,25 @@ from zipdpl.sim.rollout import OUTCOMES, outcome_counts, run_episode
 
 DEFAULT_SEED = 1000  # demos are collected from seed 0 up; evaluation seeds start well above them
 FAST_TRIALS, FAST_MAX_TICKS = 2, 20  # the fast mode's (ZIPDPL_FAST=1) unless typed
+FALLBACK_DIR = None
+"""Where the results go when ``--json`` or ``--csv`` cannot be written after the trials (a full
+disk): None, the system's temporary folder (``tempfile.gettempdir()``)."""
 
 
 # Worker processes: each builds its own simulator and policy once.
 _worker = {}
 
 
-def _init_worker(source, command_offset, max_ticks, warmup_ticks, smoothing=0.0):
-    """``source``: a loaded checkpoint (its ``Policy`` is built here) or a controller."""
+def _init_worker(
+    source, command_offset, max_ticks, warmup_ticks, policy_wrapper=None, path=None, parent=None
+):
+    """``source``: a loaded checkpoint (its ``Policy`` is built here, read from ``path``, and
+    wrapped by ``policy_wrapper``) or a controller. ``parent``: the pid of the evaluation, in a
+    pool's worker, which then ends with it (None: in the evaluation's own process)."""
+    if parent is not None:
+        from zipdpl.lifeline import end_with_parent
+
+        end_with_parent(parent)
     import torch
 
     torch.set_num_threads(1)
@@ -56,22 +82,19 @@ def _init_worker(source, command_offset, max_ticks, warmup_ticks, smoothing=0.0)
     flush_denormals()  # plumbing (zipdpl/perf.py)
     from zipdpl.sim import UnzipEnv
 
-    _worker["env"] = UnzipEnv()
     _worker["max_ticks"] = max_ticks
     if not isinstance(source, dict):  # a controller such as ``StandStill``: run as it is
         _worker["policy"] = source
-        return
-    policy = Policy.from_checkpoint(
-        source,
-        use_command_offset=command_offset,
-        keep_history=False,
-        warmup_ticks=warmup_ticks,
-    )
-    if smoothing:  # a study, measured and not adopted (zipdpl/research/smoothing.py)
-        from zipdpl.research.smoothing import SmoothedPolicy
-
-        policy = SmoothedPolicy(policy, smoothing)
-    _worker["policy"] = policy
+    else:
+        policy = Policy.from_checkpoint(
+            source,
+            path=path,
+            use_command_offset=command_offset,
+            keep_history=False,
+            warmup_ticks=warmup_ticks,
+        )
+        _worker["policy"] = policy if policy_wrapper is None else policy_wrapper(policy)
+    _worker["env"] = UnzipEnv()
 
 
 def _run_job(job):
@@ -91,14 +114,20 @@ def evaluate(
     command_offset: bool = True,
     progress_bar: bool = True,
     warmup_ticks: int | None = None,
-    smoothing: float = 0.0,
+    policy_wrapper=None,
+    allow_other_scene: bool = False,
 ) -> dict:
     """Run ``trials`` closed-loop trials per bag state; returns the results (``summarise``).
     ``checkpoint``: a checkpoint's path (its ``Policy`` is evaluated), or any controller with
     ``act(obs)`` and a ``name``, run as it is, e.g. ``zipdpl.sim.expert.StandStill()``, the
-    baseline that holds the arm still (a controller must pickle, for ``workers`` > 1)."""
+    baseline that holds the arm still (a controller must pickle, for ``workers`` > 1).
+
+    ``policy_wrapper``: a callable that each worker applies to the checkpoint's ``Policy``, whose
+    result it runs instead (it must pickle, e.g. a class or a ``functools.partial`` of one;
+    recorded in the results by its ``name``, or its repr). ``allow_other_scene=True``: evaluate a
+    checkpoint trained on demos of another scene version than the simulator's on purpose."""
     from zipdpl.checkpoint import checkpoint_name, load_checkpoint
-    from zipdpl.policy import WARMUP_TICKS
+    from zipdpl.policy import WARMUP_TICKS, Policy
 
     warmup_ticks = WARMUP_TICKS if warmup_ticks is None else warmup_ticks
 
@@ -111,14 +140,37 @@ def evaluate(
     for s in states:
         if s not in BAG_STATES:
             raise ValueError(f"states: expected bag states among {BAG_STATES}, got {s!r}")
-    if smoothing:  # checked before any work (``SmoothedPolicy`` checks it again in each worker)
-        from zipdpl.research.smoothing import check_beta
-
-        check_beta(smoothing)
+    twice = [s for i, s in enumerate(states) if s in states[:i]]
+    if twice:  # its trials would run twice, on the same seeds, and count twice
+        raise ValueError(
+            f"states: {twice[0]!r} twice in {states}; expected each bag state once (its trials "
+            "take the seeds seed .. seed + trials - 1)"
+        )
     controller = checkpoint if hasattr(checkpoint, "act") else None
+    if policy_wrapper is not None:
+        if not callable(policy_wrapper) or controller is not None:
+            raise ValueError(
+                "policy_wrapper: expected a callable that wraps a checkpoint's Policy, got "
+                f"{policy_wrapper!r}" + (" with a controller" if controller is not None else "")
+            )
+        if workers > 1:
+            _check_pickles("policy_wrapper", policy_wrapper)
     # read once: the workers get the loaded checkpoint
     ckpt = None if controller is not None else load_checkpoint(checkpoint)
     name = checkpoint_name(ckpt) if ckpt else controller.name
+    trained_scene = ckpt.get("scene_version") if ckpt else None
+    if ckpt and trained_scene != SCENE_VERSION and not allow_other_scene:
+        raise ValueError(
+            f"{checkpoint}: trained on demos of scene version {trained_scene!r}, but the "
+            f"simulator is scene version {SCENE_VERSION!r}: its trials would measure it on a task "
+            "it did not learn. Train it on demos of this simulator, or evaluate it on purpose "
+            "with --allow-other-scene (allow_other_scene=True)"
+        )
+    if ckpt and workers > 1:  # a worker's failing start is retried for ever: fail here instead
+        import torch
+
+        with torch.random.fork_rng(devices=()):  # building a model draws its initial weights
+            Policy.from_checkpoint(ckpt, path=checkpoint, keep_history=False)
     seeds = list(range(seed, seed + trials))
     overlap = sorted(set(seeds) & set(ckpt.get("demo_seeds", []) if ckpt else ()))
     if overlap:
@@ -134,25 +186,26 @@ def evaluate(
         disable=not progress_bar,
     )
     rows = []
+    setup = (ckpt or controller, command_offset, max_ticks, warmup_ticks, policy_wrapper)
+    path = str(checkpoint) if ckpt else None
     if workers == 1:
         import torch
 
         threads = torch.get_num_threads()
-        _init_worker(ckpt or controller, command_offset, max_ticks, warmup_ticks, smoothing)
         try:
+            _init_worker(*setup, path=path)
             for job in jobs:
                 rows.append(_run_job(job))
                 bar.update(1)
         finally:
-            _worker["env"].close()
+            if "env" in _worker:
+                _worker["env"].close()
             _worker.clear()
             torch.set_num_threads(threads)  # leave the caller's setting as it was
     else:
         ctx = mp.get_context("spawn")  # a fresh interpreter per worker: no forked torch threads
         with ctx.Pool(
-            workers,
-            initializer=_init_worker,
-            initargs=(ckpt or controller, command_offset, max_ticks, warmup_ticks, smoothing),
+            workers, initializer=_init_worker, initargs=(*setup, path, os.getpid())
         ) as pool:
             for r in pool.imap_unordered(_run_job, jobs):
                 rows.append(r)
@@ -171,26 +224,50 @@ def evaluate(
             "max_ticks": max_ticks,
             "command_offset": command_offset,
             "warmup_ticks": warmup_ticks,
-            "smoothing": smoothing,
+            "policy_wrapper": None if policy_wrapper is None else describe_wrapper(policy_wrapper),
             "workers": workers,
             "wall_s": round(time.time() - t0, 1),
             "zipdpl_version": zipdpl.__version__,
             "scene_version": SCENE_VERSION,  # the simulator the trials ran on
-            "trained_scene_version": ckpt.get("scene_version") if ckpt else None,
+            "trained_scene_version": trained_scene,
+            "allow_other_scene": allow_other_scene,
             "machine": machine(),  # trials replay exactly only on the same CPU and versions
         }
     )
     return out
 
 
+def _check_pickles(name: str, thing):
+    """Refuse what a spawned worker could not receive, before any worker starts."""
+    try:
+        pickle.dumps(thing)
+    except Exception as e:
+        raise ValueError(
+            f"{name}: {thing!r} does not pickle ({e}), as workers > 1 need: use a class or a "
+            "function defined at a module's top level, or a functools.partial of one"
+        ) from None
+
+
+def describe_wrapper(wrapper) -> str:
+    """A policy wrapper as the results record it: its ``name`` if it has one, a
+    ``functools.partial`` as ``SmoothedPolicy(beta=0.8)``, else its repr."""
+    if getattr(wrapper, "name", None):
+        return str(wrapper.name)
+    if isinstance(wrapper, functools.partial):
+        func = getattr(wrapper.func, "__qualname__", repr(wrapper.func))
+        args = [repr(a) for a in wrapper.args] + [f"{k}={v!r}" for k, v in wrapper.keywords.items()]
+        return f"{func}({', '.join(args)})"
+    return getattr(wrapper, "__qualname__", None) or repr(wrapper)
+
+
 def machine() -> dict:
     """Where trials ran: the CPU model, the platform and the versions of torch and MuJoCo.
 
-    A trial is deterministic on one machine, but another CPU (its SIMD paths in MuJoCo's solver and
-    torch's kernels) moves its numbers in the last digits, and a trial amplifies that: the shipped
-    D's 90 trials rerun on a second CPU ended the same way, with ticks within 2 and loads within
-    2.5 % (docs/results.md). ``tests/test_shipped.py`` asks for an exact replay only where this
-    matches the evaluation's."""
+    A trial is deterministic on one machine, but another host (the SIMD paths that MuJoCo's solver
+    and torch's kernels take there) moves its numbers in the last digits, and a trial amplifies
+    that; two hosts with the same label here gave different digits, so the label is a record, not
+    a promise of an exact replay. ``tests/test_shipped.py`` replays committed trials within
+    tolerances measured across hosts (docs/research-log.md) on every machine."""
     import platform
 
     import mujoco
@@ -289,7 +366,8 @@ def format_table(res: dict) -> str:
             else f"the controller {name!r}"
         )
         + (f"; warm-up {res.get('warmup_ticks')} ticks" if res.get("epoch") is not None else "")
-        + (f"; command smoothing {res['smoothing']}" if res.get("smoothing") else "")
+        + (f"; the policy wrapped by {res['policy_wrapper']}" if res.get("policy_wrapper") else "")
+        + (f"; command smoothing {res['smoothing']}" if res.get("smoothing") else "")  # older runs
         + (f"; trials cut at {res['max_ticks']} ticks" if res.get("max_ticks") else "")
         if seeds
         else ""
@@ -317,17 +395,51 @@ def _write_csv(res, f):
     w.writerows(rows)
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
-        prog="python -m zipdpl evaluate", description=__doc__.split("\n")[0]
+def keep_results(res: dict):
+    """Write the results as JSON to a new file in ``FALLBACK_DIR`` (what a failed ``--json``
+    would have held); returns its path, or None if that fails too."""
+    folder = Path(FALLBACK_DIR if FALLBACK_DIR is not None else tempfile.gettempdir())
+    path = folder / f"zipdpl-evaluate-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}.json"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with atomic_path(path) as tmp, open(tmp, "w") as f:
+            json.dump(res, f, indent=1)
+    except OSError:
+        return None
+    return path
+
+
+def write_outputs(res: dict, outputs: dict, prog: str = "evaluate") -> bool:
+    """Write ``outputs`` ({"--json": path, "--csv": path}); where one cannot be written after
+    all (a full disk), the trials are not lost: the results go to ``keep_results``' file, or to
+    stdout should that fail too, and stderr says which and where. True when all were written."""
+    failed = []
+    for flag, path in outputs.items():
+        writer = _write_json if flag == "--json" else _write_csv
+        try:
+            with atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
+                writer(res, f)
+        except OSError as e:
+            failed.append(f"{flag} {path} ({e})")
+        else:
+            print(f"wrote {path}")
+    if not failed:
+        return True
+    kept = keep_results(res)
+    print(
+        f"zipdpl {prog}: could not write {'; '.join(failed)}. The results of the "
+        f"{len(res['rows'])} trials are "
+        + (f"kept in {kept}" if kept else "printed below as JSON (no file could be written)"),
+        file=sys.stderr,
     )
-    which = p.add_mutually_exclusive_group(required=True)
-    which.add_argument("--checkpoint", help="a checkpoint.pt from python -m zipdpl train")
-    which.add_argument(
-        "--stand-still",
-        action="store_true",
-        help="the baseline instead of a model: the arm held still, the gripper shut",
-    )
+    if kept is None:
+        print(json.dumps(res))
+    return False
+
+
+def add_trial_arguments(p: argparse.ArgumentParser):
+    """The flags of a run of trials: ``evaluate``'s, and those of a study that wraps its policy
+    (``python -m zipdpl smoothing``); ``run_trials`` reads them."""
     p.add_argument("--trials", type=int, default=None, help="trials per bag state (default 30)")
     p.add_argument("--seed", type=int, default=DEFAULT_SEED, help="seed of each state's 1st trial")
     p.add_argument("--workers", type=int, default=1, help="parallel processes (e.g. the cores)")
@@ -339,27 +451,31 @@ def main(argv: list[str] | None = None) -> int:
         "--warmup", type=int, default=None, help="ticks the robot holds still first (policy.py)"
     )
     p.add_argument(
-        "--smoothing",
-        type=float,
-        default=0.0,
-        help="low-pass the arm's steps, 0 to <1 (a study: zipdpl/research/smoothing.py)",
-    )
-    p.add_argument(
         "--no-command-offset", action="store_true", help="send the raw predictions (policy.py)"
     )
-    a = p.parse_args(argv)
-    from zipdpl.sim.expert import StandStill
+    p.add_argument(
+        "--allow-other-scene",
+        action="store_true",
+        help="evaluate a checkpoint trained on demos of another scene version, on purpose",
+    )
 
+
+def run_trials(a: argparse.Namespace, source, prog: str = "evaluate", **evaluate_kw) -> int:
+    """``evaluate(source, ...)`` as a command, with the flags of ``add_trial_arguments``: the
+    outputs checked before any trial (writable, neither the checkpoint nor each other), the
+    tables printed, the results written (``write_outputs``). Returns the exit status: 0, 1 if an
+    output could not be written after the trials, 2 for a refused input."""
     trials = flag_or_pick(a.trials, 30, FAST_TRIALS, "--trials", "{} trials per bag state")
     max_ticks = flag_or_pick(
         a.max_ticks, None, FAST_MAX_TICKS, "--max-ticks", "trials cut at {} ticks"
     )
+    outputs = {flag: path for flag, path in (("--json", a.json), ("--csv", a.csv)) if path}
     try:
-        for flag, path in (("--json", a.json), ("--csv", a.csv)):
-            if path is not None:  # before the trials, not after them
-                check_writable(flag, path)
+        for flag, path in outputs.items():  # before the trials, not after them
+            check_writable(flag, path)
+        check_distinct(outputs, {"--checkpoint": source} if isinstance(source, str) else {})
         res = evaluate(
-            StandStill() if a.stand_still else a.checkpoint,
+            source,
             trials=trials,
             seed=a.seed,
             workers=a.workers,
@@ -367,18 +483,33 @@ def main(argv: list[str] | None = None) -> int:
             max_ticks=max_ticks,
             command_offset=not a.no_command_offset,
             warmup_ticks=a.warmup,
-            smoothing=a.smoothing,
+            allow_other_scene=a.allow_other_scene,
+            **evaluate_kw,
         )
     except ValueError as e:
-        print(f"zipdpl evaluate: {e}", file=sys.stderr)
+        print(f"zipdpl {prog}: {e}", file=sys.stderr)
         return 2
     print(format_table(res))
     print(f"\n{len(res['rows'])} trials in {res['wall_s']:.0f} s with {a.workers} worker(s)")
-    write_results(res, a.json, a.csv)
-    for path in (a.json, a.csv):
-        if path:
-            print(f"wrote {path}")
-    return 0
+    return 0 if write_outputs(res, outputs, prog) else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        prog="python -m zipdpl evaluate", description=__doc__.split("\n")[0]
+    )
+    which = p.add_mutually_exclusive_group(required=True)
+    which.add_argument("--checkpoint", help="a checkpoint.pt from python -m zipdpl train")
+    which.add_argument(
+        "--stand-still",
+        action="store_true",
+        help="the baseline instead of a model: the arm held still, the gripper shut",
+    )
+    add_trial_arguments(p)
+    a = p.parse_args(argv)
+    from zipdpl.sim.expert import StandStill
+
+    return run_trials(a, StandStill() if a.stand_still else a.checkpoint)
 
 
 if __name__ == "__main__":

@@ -1,18 +1,22 @@
-"""Experiments: train a model variant and evaluate it in one call, and the paper's ablation A-E.
+"""Experiments: train a model variant, evaluate it beside model D in one call, and the ablation A-E.
 
 Paper, Sec. IV-B and Tables I-II: five models (A-E) trained on the same demonstrations and each
 tried 30 times per initial bag state; Table I gives the success rates, Table II the fingertip
 loads of B (without tactility) and D (with it) in states (i) and (iii). Here a *variant* is a
 ``ModelConfig``: one of A-E or any change of it, e.g. ``ModelConfig(num_points=8)``.
 
-    from zipdpl.experiment import experiment
-    row = experiment(ModelConfig(num_points=8))   # the class setting: a few minutes on a laptop
-    row = experiment("B", epochs=300, trials=30)   # the paper's protocol, as `reproduce` runs it
+    from zipdpl.experiment import experiment, summary
+    result = experiment(ModelConfig(num_points=8))  # the class setting, seeds 0 and 1, beside D
+    print(summary(result))                          # bags opened per seed, and the verdict
+    row = train_and_evaluate("B", setting="paper", seed=1)  # one run, as `reproduce` makes them
 
-``experiment`` trains (resuming a run folder it finds unfinished, skipping one that is finished),
-evaluates with ``zipdpl.evaluate`` (reusing an evaluation of the same checkpoint and protocol) and
-returns one row of Table I/II. ``python -m zipdpl reproduce`` runs A-E over several training
-seeds and writes the tables (``zipdpl.reproduce``).
+``train_and_evaluate`` trains one run (resuming a run folder it finds unfinished, skipping one
+that is finished), evaluates it with ``zipdpl.evaluate`` (reusing an evaluation of the same
+checkpoint and protocol) and returns one row of Table I/II. ``experiment`` does that for a
+variant and for model D, over the same training seeds, and compares them with
+``zipdpl.compare``: one short run's rate alone cannot say whether a change helped.
+``python -m zipdpl reproduce`` runs A-E over several training seeds and writes the tables
+(``zipdpl.reproduce``).
 """
 
 import json
@@ -21,7 +25,7 @@ from pathlib import Path
 
 import zipdpl
 from zipdpl.atomic import write_text
-from zipdpl.model import VARIANTS, ModelConfig, get_variant
+from zipdpl.model import model_name, nearest_variant
 from zipdpl.sim.env import SCENE_VERSION
 from zipdpl.train import DEFAULT_EPOCHS, TrainConfig
 
@@ -61,37 +65,12 @@ SETTINGS = {
     # what `reproduce` runs: the shipped model D's training, the default of `python -m zipdpl
     # train` (docs/training.md), and the paper's protocol of 30 trials per state
     "paper": Setting(epochs=DEFAULT_EPOCHS, window=DEFAULT_WINDOW, lr=DEFAULT_LR, trials=30),
-    # for a class: the recipe cut to 40 epochs (about 5 minutes of training on a 2-core laptop),
-    # 10 trials per state; a shorter run than the recipe's, so a weaker controller (notebook 08)
+    # for a class: the recipe cut to 40 epochs and 10 trials per state, minutes per run on a
+    # 2-core laptop (the README has the measured time); a weaker controller than the recipe's
     "class": Setting(epochs=40, window=DEFAULT_WINDOW, lr=DEFAULT_LR, trials=10),
     # for tests and ZIPDPL_FAST: seconds; the numbers mean nothing
     "fast": Setting(epochs=1, window=50, lr=1e-2, trials=1, max_ticks=20),
 }
-
-
-def resolve(cfg) -> tuple[str, dict]:
-    """A variant given as "A".."E" or a ``ModelConfig`` -> (nearest named variant, overrides).
-
-    The nearest variant is the one with the fewest differing fields (ties go to D, then A-E), so
-    ``ModelConfig(num_points=8)`` is D with ``{"num_points": 8}``.
-    """
-    if isinstance(cfg, str):
-        get_variant(cfg)  # checks the name
-        return cfg, {}
-    if not isinstance(cfg, ModelConfig):
-        raise ValueError(f"cfg: expected a variant name 'A'..'E' or a ModelConfig, got {cfg!r}")
-    best = None
-    for name in ["D", *sorted(set(VARIANTS) - {"D"})]:
-        diff = cfg.differences(VARIANTS[name])
-        if best is None or len(diff) < len(best[1]):
-            best = (name, diff)
-    return best
-
-
-def variant_name(cfg) -> str:
-    """ "D", or "D+num_points=8" for a changed variant."""
-    variant, overrides = resolve(cfg)
-    return variant + "".join(f"+{k}={v}" for k, v in sorted(overrides.items()))
 
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -129,7 +108,99 @@ def run_name(name: str, setting: str, seed: int, data: str, changes: dict) -> st
     return f"{name}_{setting}{extra}_s{seed}"
 
 
+RUNS = "out/experiments"  # where ``experiment`` keeps its run folders unless told otherwise
+BASELINE = "D"  # the model a variant is placed beside: the paper's proposed model
+
+
 def experiment(
+    cfg="D",
+    *,
+    seeds=(0, 1),
+    setting: str | None = None,
+    epochs: int | None = None,
+    trials: int | None = None,
+    window="setting",
+    eval_seed: int | None = None,
+    data: str | None = None,
+    runs=RUNS,
+    workers: int = 1,
+    progress_bar: bool = True,
+    **train_fields,
+) -> dict:
+    """Train and evaluate model ``cfg`` for each training seed of ``seeds``, beside model D trained
+    the same way on the same demos, and say whether the two differ beyond the seeds' spread.
+
+    A rate from one short run says little on its own: the setting (epochs, demos) and the training
+    seed move it as much as a change of the model does. So the variant's runs are compared with
+    model D's in the same setting, on the same demos, for the same seeds, with
+    ``zipdpl.compare.compare`` (the difference of the mean success rates over seeds, its 95 %
+    interval from the seeds' spread and the trials, and the verdict). D's runs are the baseline
+    of every variant: trained at the first call, reused by every later one (their run folders'
+    names hold the setting, the demos and the seed). Where ``cfg`` is model D itself there is
+    no baseline to train.
+
+    ``seeds``: the training seeds, at least two for a verdict (one gives "spread unknown").
+    ``runs``: the folder of the run folders (``out/experiments/<run_name>``, e.g.
+    ``D+num_points=8_class+data=sample_s0`` and ``D_class+data=sample_s0``). The other arguments
+    are ``train_and_evaluate``'s, the same for both models.
+
+    Returns a dict: ``name`` (the variant's, ``zipdpl.model.model_name``), ``setting``,
+    ``rows`` (the variant's rows, one per seed, as ``train_and_evaluate`` returns them),
+    ``baseline`` (model D's rows, or None where ``cfg`` is D), ``comparison`` (a
+    ``zipdpl.compare.Comparison`` of the variant against D, or None) and ``verdict`` (its
+    verdict: "D > <name>", "<name> > D", "no difference beyond the spread", "spread unknown: ...",
+    or, for D itself, that no baseline is needed). ``summary(result)`` puts it in a few lines.
+    """
+    from zipdpl.compare import compare
+
+    seeds = list(seeds)
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds: expected distinct training seeds, got {seeds!r}")
+    setting = setting or zipdpl.pick("class", "fast")
+    data = default_demos(data)
+    kw = dict(
+        setting=setting,
+        epochs=epochs,
+        trials=trials,
+        window=window,
+        eval_seed=eval_seed,
+        data=data,
+        runs=runs,
+        workers=workers,
+        progress_bar=progress_bar,
+        **train_fields,
+    )
+    name = model_name(cfg)
+    rows = [train_and_evaluate(cfg, seed=s, **kw) for s in seeds]
+    result = dict(name=name, setting=setting, rows=rows, baseline=None, comparison=None)
+    if name == BASELINE:
+        result["verdict"] = f"this is model {BASELINE} itself: no baseline needed"
+        return result
+    result["baseline"] = [train_and_evaluate(BASELINE, seed=s, **kw) for s in seeds]
+    result["comparison"] = compare(rows, result["baseline"], name, BASELINE)
+    result["verdict"] = result["comparison"].verdict
+    return result
+
+
+def summary(result: dict) -> str:
+    """``experiment``'s result in a few lines: each model's bags opened per training seed, and the
+    comparison with its verdict."""
+
+    def counts(rs):
+        n = 3 * rs[0]["trials_per_state"]
+        per_seed = ", ".join(f"{r['successes']['all']}" for r in rs)
+        return f"{per_seed} of {n} (seeds {', '.join(str(r['seed']) for r in rs)})"
+
+    lines = [f"{result['name']} ({result['setting']} setting): {counts(result['rows'])}"]
+    if result["baseline"] is not None:
+        lines.append(f"{BASELINE} ({result['setting']} setting): {counts(result['baseline'])}")
+        lines.append(str(result["comparison"]))
+    else:
+        lines.append(result["verdict"])
+    return "\n".join(lines)
+
+
+def train_and_evaluate(
     cfg="D",
     *,
     setting: str | None = None,
@@ -140,18 +211,20 @@ def experiment(
     eval_seed: int | None = None,
     data: str | None = None,
     out: str | None = None,
+    runs=RUNS,
     workers: int = 1,
     progress_bar: bool = True,
     **train_fields,
 ) -> dict:
-    """Train variant ``cfg`` and evaluate it; returns one row for Tables I and II.
+    """Train model ``cfg`` with one training seed and evaluate it; returns one row for Tables I
+    and II.
 
     ``setting``: "class" (the default; ``SETTINGS``), "paper" or "fast" (the default under
     ZIPDPL_FAST); ``epochs``, ``trials`` and ``window`` override it. ``seed`` seeds the training;
     ``eval_seed`` the trials (default ``zipdpl.evaluate.DEFAULT_SEED``). ``data``: a folder of
     demos (default ``data/demos``, or the committed sample demos where none were collected). The
-    run goes to ``out`` (default ``out/experiments/<run_name>``, a name that holds the variant,
-    the setting and every change to it): ``checkpoint.pt``, ``log.jsonl`` and ``eval.json``;
+    run goes to ``out`` (default ``<runs>/<run_name>``, a name that holds the variant, the
+    setting and every change to it): ``checkpoint.pt``, ``log.jsonl`` and ``eval.json``;
     calling again with the same arguments reuses them. ``train_fields`` are other
     ``TrainConfig`` fields (e.g. ``lr=3e-3``).
 
@@ -183,9 +256,9 @@ def experiment(
     window = s.window if window == "setting" else window
     train_fields.setdefault("lr", s.lr)
     eval_seed = DEFAULT_SEED if eval_seed is None else eval_seed
-    variant, overrides = resolve(cfg)
-    name = variant_name(cfg)
-    run = Path(out or Path("out/experiments") / run_name(name, setting, seed, data, changes))
+    variant, overrides = nearest_variant(cfg)
+    name = model_name(cfg)
+    run = Path(out or Path(runs) / run_name(name, setting, seed, data, changes))
     tc = TrainConfig(
         variant=variant,
         overrides=overrides,

@@ -201,6 +201,10 @@ def main(argv: list[str] | None = None) -> int:
     if bad:
         p.error(f"--states: expected bag states among {BAG_STATES}, got {bad[0]!r}")
     try:
+        if a.json:  # before the trials, not after them
+            from zipdpl.atomic import check_writable
+
+            check_writable("--json", a.json)
         res = fit(a.checkpoint, seed=a.seed, trials=a.trials, states=states, skip=a.skip)
     except (ValueError, FileNotFoundError) as e:
         p.error(str(e))

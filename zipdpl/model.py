@@ -37,7 +37,9 @@ from zipdpl.tactile import CHANNELS, COLS, ROWS, make_tactile_decoder, make_tact
 
 @dataclass(frozen=True)
 class ModelConfig:
-    """Sizes and switches of ``DeepPredictiveModel``; defaults are the paper's model D."""
+    """Sizes and switches of ``DeepPredictiveModel``; defaults are model D as this project trains
+    it: the paper's model D with its joints predicted as a step (``joint_output``). The paper's
+    own form is ``ModelConfig(joint_output="angle")``, named "D+joint_output=angle"."""
 
     image_size: int = 64
     """H_i = W_i: the camera image is image_size x image_size x 3 (the paper: 64)."""
@@ -67,13 +69,13 @@ class ModelConfig:
     """"cnn" (model D) or "fc" (model E): how tactile features are extracted."""
     tactile_features: int = 16
     """Size of the tactile feature vector fed to the LSTM."""
-    joint_output: str = "angle"
-    """What the joint head predicts. "angle": the joints at t+1 themselves (the paper).
-    "step": the step from the present joints, a^_{t+1} = a_t + step_range x (y - 0.5), where
-    y in [0, 1] is what the head gives (SMT-decoded, or a sigmoid without SMT). Not in the paper:
-    a model that predicts the angle must rebuild the present pose from its inputs every tick,
-    and ours did not (it replayed a trajectory; docs/training.md); the step form tracks the arm by
-    construction. The same switch serves all five models."""
+    joint_output: str = "step"
+    """What the joint head predicts. "step" (this project's recipe, not in the paper): the step
+    from the present joints, a^_{t+1} = a_t + step_range x (y - 0.5), where y in [0, 1] is what
+    the head gives (SMT-decoded, or a sigmoid without SMT). "angle" (the paper): the joints at
+    t+1 themselves. A model that predicts the angle must rebuild the present pose from its inputs
+    every tick; the step form tracks the arm by construction (docs/training.md measures both).
+    The same switch serves all five models."""
     step_range: float = 0.1
     """With joint_output="step": the width of the steps the head can express, in scaled units
     ([0, 1] over the demos' span): 0.1 covers steps of +-0.05, above the demos' largest step
@@ -110,7 +112,7 @@ class ModelConfig:
         }
 
 
-# The paper's Evaluation, models (A)-(E).
+# The paper's Evaluation, models (A)-(E), each with the joint output of ``ModelConfig``'s default.
 VARIANTS: dict[str, ModelConfig] = {
     "A": ModelConfig(use_smt=False, use_tactile=False),  # base: the 2021 spatial-attention model
     "B": ModelConfig(use_smt=True, use_tactile=False),  # with SMT, without tactility
@@ -120,21 +122,30 @@ VARIANTS: dict[str, ModelConfig] = {
 }
 
 
-#: What this project's training recipe changes in every variant (zipdpl/train.py's default;
-#: docs/training.md measures it against the paper's form). A model's name ("D",
-#: ``zipdpl.checkpoint.checkpoint_name``) counts its differences from the variant with these.
-RECIPE_JOINT_OUTPUT = "step"
+def nearest_variant(cfg: "ModelConfig | str") -> tuple[str, dict]:
+    """A model given as "A".."E" or as a ``ModelConfig`` -> (the nearest of the paper's models,
+    the fields ``cfg`` changes in it). The nearest has the fewest differing fields (ties go to D,
+    then A-E), so ``ModelConfig(num_points=8)`` is ("D", {"num_points": 8}) and the paper's
+    form of D, ``ModelConfig(joint_output="angle")``, is ("D", {"joint_output": "angle"})."""
+    if isinstance(cfg, str):
+        get_variant(cfg)  # checks the name
+        return cfg, {}
+    if not isinstance(cfg, ModelConfig):
+        raise ValueError(f"cfg: expected a model name 'A'..'E' or a ModelConfig, got {cfg!r}")
+    best = None
+    for name in ["D", *sorted(set(VARIANTS) - {"D"})]:
+        diff = cfg.differences(VARIANTS[name])
+        if best is None or len(diff) < len(best[1]):
+            best = (name, diff)
+    return best
 
 
-def model_name(variant: str, cfg: ModelConfig) -> str:
-    """ "D", or "D+num_points=8": a variant's name and the fields ``cfg`` changes in it, counted
-    from the variant as the training recipe builds it (``RECIPE_JOINT_OUTPUT``), so the paper's
-    own form is "D+joint_output=angle". Checkpoints (``zipdpl.checkpoint.checkpoint_name``) and
-    training runs (``TrainConfig.name``) are named by it."""
-    if variant not in VARIANTS:
-        return variant
-    diff = cfg.differences(replace(VARIANTS[variant], joint_output=RECIPE_JOINT_OUTPUT))
-    return variant + "".join(f"+{k}={v}" for k, v in sorted(diff.items()))
+def model_name(cfg: "ModelConfig | str") -> str:
+    """The one name of a model, for checkpoints, training runs and table rows: the nearest of
+    the paper's models and what ``cfg`` changes in it (``nearest_variant``), e.g. "D",
+    "D+num_points=8", "D+joint_output=angle" (the paper's own joint output)."""
+    variant, overrides = nearest_variant(cfg)
+    return variant + "".join(f"+{k}={v}" for k, v in sorted(overrides.items()))
 
 
 def get_variant(name: str, **overrides) -> ModelConfig:
@@ -248,7 +259,7 @@ class DeepPredictiveModel(nn.Module):
         the model's own joint predictions instead was measured and not adopted:
         zipdpl/research/feedback.py.
         """
-        b, t = self._check_inputs(image, tactile, joints, sequence=True)
+        b, t = self.check_inputs(image, tactile, joints, sequence=True)
         return self._run(image, tactile, joints, state, b, t)
 
     def step(self, image, tactile, joints, state=None) -> ModelOutput:
@@ -257,7 +268,7 @@ class DeepPredictiveModel(nn.Module):
         Returns the same fields as ``forward`` without the T axis; pass ``out.state`` back in
         (``state=None`` starts from a zero state).
         """
-        b, _ = self._check_inputs(image, tactile, joints, sequence=False)
+        b, _ = self.check_inputs(image, tactile, joints, sequence=False)
         tactile = tactile.unsqueeze(1) if tactile is not None else None
         out = self._run(image.unsqueeze(1), tactile, joints.unsqueeze(1), state, b, 1)
         for f in ModelOutput.PER_TICK:
@@ -273,17 +284,19 @@ class DeepPredictiveModel(nn.Module):
         return self.maps(trunk).contiguous()
 
     def _run(self, image, tactile, joints, state, b, t) -> ModelOutput:
-        x, points, features = self._encode(image, tactile, joints, b, t)
+        x, points, features = self.encode(image, tactile, joints)
         h, state = self.lstm(x, state)  # h: (B, T, hidden), the LSTM over all T at once
-        return self._decode(h, state, points, features, b, t, joints=joints)
+        return self.decode(h, state, points, features, joints)
 
-    # ``_encode`` and ``_decode`` are the two halves of ``_run`` around the LSTM;
-    # zipdpl/research/feedback.py steps the LSTM between them one tick at a time.
-    def _encode(self, image, tactile, joints, b, t):
-        """Inputs at t -> the LSTM's input x (B, T, 2K + M [+ D_p]), the attention points
-        (N, K, 2) and the image feature maps (N, K, 16, 16), N = B*T."""
-        cfg, n, k = self.cfg, b * t, self.cfg.num_points
-        s = cfg.image_size
+    # ``encode`` and ``decode`` are the two halves of ``forward`` around the LSTM, public so that
+    # a study can step the LSTM between them itself (zipdpl/research/feedback.py).
+    def encode(self, image, tactile, joints):
+        """Inputs at t, image (B, T, 3, H, W), tactile (B, T, 6, 4, 4) or None, joints (B, T, M)
+        -> the LSTM's input x (B, T, 2K + M [+ D_p]), the attention points (N, K, 2) and the
+        image feature maps (N, K, 16, 16), N = B*T."""
+        cfg, k = self.cfg, self.cfg.num_points
+        b, t = joints.shape[:2]
+        n, s = b * t, cfg.image_size
 
         # Point-based attention: CNN feature maps -> soft argmax -> attention points.
         maps = self._image_maps(image.reshape(n, 3, s, s))  # (N, 2K, 16, 16), N = B*T
@@ -298,16 +311,16 @@ class DeepPredictiveModel(nn.Module):
         x = torch.cat(lstm_in, dim=-1)  # (B, T, 2K + M [+ D_p])
         return x, points, features
 
-    def _decode(self, h, state, points, features, b, t, joints=None, joint_out=None):
-        """The LSTM's output h (B, T, hidden) and final ``state`` -> the predictions for t+1
-        (``ModelOutput``). ``joints``: the input joints (B, T, M), where the step starts
-        (joint_output="step"); ``joint_out``: the joint head's output (``_joint_head``) where it
-        was already computed."""
+    def decode(self, h, state, points, features, joints) -> ModelOutput:
+        """The LSTM's output h (B, T, hidden) and final ``state``, with ``encode``'s points and
+        feature maps -> the predictions for t+1 (``ModelOutput``). ``joints``: the input joints
+        (B, T, M), where the step starts (joint_output="step")."""
+        b, t = h.shape[:2]
         cfg, n, k = self.cfg, b * t, self.cfg.num_points
         s = cfg.image_size
         # Heads: predicted joints (M values, or M x J logits with SMT), attention points and
         # tactile features for t+1.
-        code, joint_logits = self._joint_head(h) if joint_out is None else joint_out
+        code, joint_logits = self.joint_code(h)
         pred_joints = self.joints_from_code(code, joints)  # (B, T, M)
         origin = joints if cfg.joint_output == "step" else None
         predicted_points = torch.sigmoid(self.points_head(h)).reshape(b, t, k, 2)  # (B, T, K, 2)
@@ -349,7 +362,7 @@ class DeepPredictiveModel(nn.Module):
             return joints + self.cfg.step_range * (code - 0.5)
         return code
 
-    def _joint_head(self, h):
+    def joint_code(self, h):
         """LSTM output (B, T, hidden) -> the head's value y (B, T, M) in [0, 1] (the predicted
         joints, or the coded step with joint_output="step") and, with SMT, the logits over the
         bins (B, T, M, J) (else None)."""
@@ -361,7 +374,9 @@ class DeepPredictiveModel(nn.Module):
         return torch.sigmoid(self.joint_head(h)), None  # (B, T, M)
 
     # --- plumbing: input checks ---------------------------------------------------------------
-    def _check_inputs(self, image, tactile, joints, sequence: bool):
+    def check_inputs(self, image, tactile, joints, sequence: bool):
+        """Refuse inputs of the wrong shape or outside [0, 1], naming the input; returns (B, T)
+        (T = 1 where not ``sequence``)."""
         cfg, s = self.cfg, self.cfg.image_size
         lead = (None, None) if sequence else (None,)
         check_tensor("image", image, shape=(*lead, 3, s, s), unit_range=True)

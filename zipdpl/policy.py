@@ -32,13 +32,13 @@ A second one, off by default: **the warm-up**. For the first ``warmup_ticks`` ti
 holds its pose (the targets are the measured joints, the gripper shut) while the model steps
 through the real observations and its LSTM state builds up; from then on its predictions are
 sent. It was made for models that predicted the angles themselves, whose first predictions from a
-zero state threw the hand off the puller (5 ticks, chosen on seeds 2000-2009). The recipe's D
-predicts the step from the present joints, its first steps stay within a demo's, and the
-warm-up's 0.25 s only cost it time: without it two training seeds opened 67 and 87 of the 90
-selection-seed bags, with it 62 and 87 (docs/research-log.md). The default is 0, every prediction
-sent from the first tick, as the paper describes; ``warmup_ticks=5`` gives the old one.
+zero state threw the hand off the puller. The recipe's D predicts the step from the present
+joints, its first steps stay within a demo's, and the warm-up only cost it time
+(docs/research-log.md measures both). The default is 0, every prediction sent from the first
+tick, as the paper describes; ``warmup_ticks=5`` gives the old one.
 
-Command smoothing (measured, not adopted) wraps a ``Policy``: zipdpl/research/smoothing.py.
+Command smoothing (measured, not adopted) wraps a ``Policy``: zipdpl/research/smoothing.py
+(``python -m zipdpl smoothing``, which hands it to ``evaluate(..., policy_wrapper=...)``).
 """
 
 from pathlib import Path
@@ -83,31 +83,47 @@ class Policy:
         keep_history: bool = True,
         name: str = "",
         warmup_ticks: int = WARMUP_TICKS,
+        source: str = "",
     ):
         """``command_offset``: the (8,) offset added to each target (rad, m), as a checkpoint
-        stores it; None: no offset."""
+        stores it; None: no offset. ``source``: where the model came from (a checkpoint's path),
+        named when its weights compute NaN or inf."""
         self.model = model.eval().cpu()
         self.bounds = bounds
         self.command_offset = _offset(command_offset)  # (8,) float32 tensor
         self.keep_history = keep_history
         self.name = name
+        self.source = source or name or "the policy's model"
         self.warmup_ticks = check_int("warmup_ticks", warmup_ticks, 0)
         self.reset()
 
     @classmethod
     def from_checkpoint(
-        cls, source, variant: str | None = None, use_command_offset: bool = True, **kwargs
+        cls,
+        source,
+        variant: str | None = None,
+        use_command_offset: bool = True,
+        path=None,
+        **kwargs,
     ) -> "Policy":
         """``source``: a checkpoint's path (loaded safely, weights only) or a checkpoint dict
-        already loaded (``zipdpl.checkpoint.load_checkpoint``). ``variant`` (e.g. "D"), if given,
-        must match. ``use_command_offset=False``: send the predictions without the checkpoint's
-        command offset (module docstring)."""
-        ckpt, path = as_checkpoint(source)
+        already loaded (``zipdpl.checkpoint.load_checkpoint``; ``path``: the file it was read
+        from, for messages). ``variant`` (e.g. "D"), if given, must match.
+        ``use_command_offset=False``: send the predictions without the checkpoint's command
+        offset (module docstring). Weights that compute NaN or inf are refused here, naming the
+        checkpoint, not on a trial's first tick (``check_finite_outputs``)."""
+        ckpt, where = as_checkpoint(source)
+        if path is not None and isinstance(source, dict):
+            where = str(path)
         if variant is not None and ckpt["variant"] != variant:
-            raise ValueError(f"{path}: checkpoint of variant {ckpt['variant']}, expected {variant}")
-        model, bounds = model_from_checkpoint(ckpt, path)
+            raise ValueError(
+                f"{where}: checkpoint of variant {ckpt['variant']}, expected {variant}"
+            )
+        model, bounds = model_from_checkpoint(ckpt, where)
+        check_finite_outputs(model, where)
         off = ckpt.get("command_offset") if use_command_offset else None
-        return cls(model, bounds, off, name=f"{ckpt['variant']} ({Path(path).name})", **kwargs)
+        name = f"{ckpt['variant']} ({Path(where).name})"
+        return cls(model, bounds, off, name=name, source=where, **kwargs)
 
     def reset(self):
         """Start a new trial: zero LSTM state, empty history."""
@@ -121,16 +137,30 @@ class Policy:
         for k in ("image", "joints") + (("tactile",) if self.model.cfg.use_tactile else ()):
             if k not in obs:
                 raise ValueError(f"obs: missing {k!r}; expected the simulator's observation dict")
+        for k in ("joints", "tactile"):  # clipped to [0, 1] below, an inf would pass as 0 or 1
+            x = np.asarray(obs.get(k, 0.0))
+            if x.dtype.kind in "fc" and not np.isfinite(x).all():
+                raise ValueError(
+                    f"obs[{k!r}]: contains NaN or inf; expected the simulator's finite readings "
+                    f"({'rad, m' if k == 'joints' else 'N'})"
+                )
         b = self.bounds
         image = b.scale_image(obs["image"])[None]  # (1, 3, H, W)
         joints = b.scale_joints(obs["joints"], clip=True)[None]  # (1, 8)
         tactile = None
         if self.model.cfg.use_tactile:
             tactile = b.scale_tactile(obs["tactile"], clip=True)[None]  # (1, 6, 4, 4)
-        out = self.model.step(image, tactile, joints, self.state)
+        try:
+            out = self.model.step(image, tactile, joints, self.state)
+        except ValueError as e:
+            if "NaN or inf" not in str(e):
+                raise
+            raise ValueError(_not_finite(self.source, self.model, f"on tick {self.tick}")) from e
         self.state = out.state
         target = b.unscale_joints(out.joints[0]) + self.command_offset  # (8,) rad, m
         action = target.numpy().astype(np.float32)
+        if not np.isfinite(action).all():
+            raise ValueError(_not_finite(self.source, self.model, f"on tick {self.tick}"))
         if self.tick < self.warmup_ticks:  # plumbing: hold the pose while the state builds up
             action = np.append(np.asarray(obs["joints"], np.float32)[:7], 0.0).astype(np.float32)
         self.tick += 1
@@ -149,3 +179,32 @@ class Policy:
                 }
             )
         return action
+
+
+def _not_finite(source, model, when: str) -> str:
+    """The message for weights that computed NaN or inf from finite inputs."""
+    largest = max((float(p.detach().abs().max()) for p in model.parameters()), default=0.0)
+    return (
+        f"{source}: the model computes NaN or inf from finite inputs ({when}): its weights "
+        f"(largest |w| {largest:.3g}) are corrupted or altered"
+    )
+
+
+@torch.no_grad()
+def check_finite_outputs(model: DeepPredictiveModel, source="checkpoint"):
+    """Refuse a model whose weights, finite each, turn a plain observation (every scaled input
+    0.5) into NaN or inf: weights scaled or damaged before they were saved pass every check of
+    the file and would otherwise stop a trial on its first tick with no file named."""
+    cfg = model.cfg
+    s = cfg.image_size
+    image, joints = torch.full((1, 3, s, s), 0.5), torch.full((1, cfg.joints), 0.5)
+    tactile = torch.full((1, 6, 4, 4), 0.5) if cfg.use_tactile else None
+    try:
+        out = model.eval().step(image, tactile, joints)
+    except ValueError as e:
+        if "NaN or inf" not in str(e):
+            raise
+        raise ValueError(_not_finite(source, model, "a mid-range observation")) from None
+    tensors = [v for v in vars(out).values() if isinstance(v, torch.Tensor)]
+    if not all(bool(torch.isfinite(v).all()) for v in tensors):
+        raise ValueError(_not_finite(source, model, "a mid-range observation"))

@@ -9,16 +9,18 @@ initial bag state.
     python -m zipdpl reproduce --seeds 0            # one training seed per model
     python -m zipdpl reproduce --tables-only        # the tables again from the committed results
 
-Each (model, seed) is one ``zipdpl.experiment.experiment`` in ``out/reproduce/<model>_s<seed>``.
-It resumes: a (model, seed) whose row is already in ``rows_dir`` with the same setting is kept
-(so in a fresh clone, with the committed rows, it runs only the seeds still missing); a finished
-training is not repeated and a finished evaluation is reused, so an interrupted reproduction
-continues where it stopped. Seeds run in the outer loop, so one
-complete seed of A-E comes first. Each finished run's row goes to
+Each (model, seed) is one ``zipdpl.experiment.train_and_evaluate`` in
+``out/reproduce/<model>_s<seed>``. It resumes: a (model, seed) whose row is already in
+``rows_dir`` with the same setting is kept (so in a fresh clone, with the committed rows, it runs
+only the seeds still missing); a finished training is not repeated and a finished evaluation is
+reused, so an interrupted reproduction continues where it stopped. Seeds run in the outer loop,
+so one complete seed of A-E comes first. Each finished run's row goes to
 ``data/sample/ablation/<model>_s<seed>.json`` (committed, small), the lowest seed's checkpoint to
 ``data/sample/checkpoints/<model>.pt`` (released; a file already there, such as the shipped D, is
 kept), and the tables from all rows there into
-docs/results.md between the markers below, with a bar chart in docs/images/ablation.png.
+docs/results.md between the markers below, with a bar chart in docs/images/ablation.png. The
+tables end with the paper's orderings of the models (``CLAIMS``), each with the verdict of
+``zipdpl.compare``, which counts the spread between training seeds as well as the trials.
 """
 
 import argparse
@@ -33,7 +35,7 @@ import zipdpl
 from zipdpl.atomic import write_text
 from zipdpl.checks import check_int
 from zipdpl.data import demo_files
-from zipdpl.experiment import PAPER_LOAD, PAPER_SUCCESS, SETTINGS, experiment
+from zipdpl.experiment import PAPER_LOAD, PAPER_SUCCESS, SETTINGS, train_and_evaluate
 from zipdpl.fastmode import flag_or_pick
 from zipdpl.sim.bag_states import BAG_STATES
 from zipdpl.sim.env import SCENE_VERSION
@@ -89,7 +91,7 @@ def reproduce(
     tables; returns the rows. ``rows_dir``, ``checkpoints_dir``, ``doc``, ``chart``: where the
     results go (None: not written; "auto": ``destinations(setting, out)``, so that only the paper
     setting writes to data/sample and docs). ``overrides``: ModelConfig fields changed in every
-    model (e.g. smaller sizes for a test). ``experiment_kw`` go to ``experiment`` (e.g.
+    model (e.g. smaller sizes for a test). ``experiment_kw`` go to ``train_and_evaluate`` (e.g.
     ``epochs``)."""
     from zipdpl.checkpoint import RUN_CHECKPOINT, release_checkpoint
     from zipdpl.model import get_variant
@@ -116,6 +118,11 @@ def reproduce(
             ("chart", chart),
         )
     )
+    if rows_dir is not None:  # every row this call may keep, read before any work
+        for seed in seeds:
+            for m in models:
+                if (Path(rows_dir) / f"{m}_s{seed}.json").exists():
+                    read_row(Path(rows_dir) / f"{m}_s{seed}.json")
     t0 = time.time()
     if not demo_files(data)[0]:
         from zipdpl.sim.collect import collect
@@ -131,7 +138,7 @@ def reproduce(
             print(f"== model {m}, training seed {seed} ==", flush=True)
             done = Path(rows_dir) / f"{m}_s{seed}.json" if rows_dir is not None else None
             if done is not None and done.exists():
-                row = json.loads(done.read_text())
+                row = read_row(done)
                 want_epochs = experiment_kw.get("epochs") or SETTINGS[setting].epochs
                 same = (
                     row.get("setting") == setting
@@ -145,7 +152,7 @@ def reproduce(
                     rows.append(row)
                     continue
             run = Path(out) / f"{m}_s{seed}"
-            row = experiment(
+            row = train_and_evaluate(
                 get_variant(m, **overrides) if overrides else m,
                 setting=setting,
                 seed=seed,
@@ -187,8 +194,37 @@ def load_rows(rows_dir=DEFAULT_ROWS) -> list[dict]:
     files = sorted(Path(rows_dir).glob("*_s*.json"))
     if not files:
         raise ValueError(f"{rows_dir}: no result rows (<model>_s<seed>.json); run reproduce")
-    rows = [json.loads(f.read_text()) for f in files]
+    rows = [read_row(f) for f in files]
     return sorted(rows, key=lambda r: (r["name"], r["seed"]))
+
+
+ROW_KEYS = ("name", "seed", "success", "load", "trials_per_state", "epochs")
+"""What a result row holds at least (``zipdpl.experiment.row_from_results`` writes it)."""
+
+
+def read_row(path) -> dict:
+    """One result row (``<model>_s<seed>.json``), refused naming the file where it is not one: a
+    truncated write, another JSON value (a list), a dict that lacks ``ROW_KEYS``."""
+    path = Path(path)
+    try:
+        row = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ValueError(
+            f"{path}: not a result row (truncated or foreign: {e}); delete it to run that model "
+            "and seed again"
+        ) from None
+    if not isinstance(row, dict):
+        raise ValueError(
+            f"{path}: not a result row (a JSON {type(row).__name__}, expected an object with "
+            f"{', '.join(ROW_KEYS)}); delete it to run that model and seed again"
+        )
+    missing = [k for k in ROW_KEYS if k not in row]
+    if missing:
+        raise ValueError(
+            f"{path}: not a result row (it lacks {missing}); delete it to run that model and "
+            "seed again"
+        )
+    return row
 
 
 # ---- the tables and the chart ------------------------------------------------------------------
@@ -230,8 +266,79 @@ def _md_table(head: list[str], body: list[list[str]]) -> list[str]:
     ]
 
 
-def tables_markdown(rows: list[dict]) -> str:
-    """Tables I and II as Markdown: simulated (mean +- std over training seeds) beside the paper."""
+# The paper's comparisons of the models (Sec. V, from Table I): (the claim, the model it says is
+# better, the worse one, the bag state compared; "all": over the three).
+CLAIMS = [
+    ("SMT helps without tactility: B > A", "B", "A", "all"),
+    ("SMT helps with tactility: D > C", "D", "C", "all"),
+    ("tactility helps without SMT: C > A", "C", "A", "all"),
+    ("tactility helps with SMT: D > B", "D", "B", "all"),
+    ("tactility matters in state (ii): D > B in (ii)", "D", "B", "ii"),
+    ("the tactile CNN beats FC: D > E", "D", "E", "all"),
+]
+
+
+def check_claims(rows: list[dict], level=0.95) -> list[tuple[str, object]]:
+    """[(claim, ``zipdpl.compare.Comparison`` of its better model against its worse)] for each
+    of ``CLAIMS`` whose two models have rows."""
+    from zipdpl.compare import compare_models
+
+    names = {r["name"] for r in rows}
+    return [
+        (text, compare_models(rows, better, worse, state, level))
+        for text, better, worse, state in CLAIMS
+        if better in names and worse in names
+    ]
+
+
+def claims_markdown(rows: list[dict]) -> list[str]:
+    """The lines of the orderings table: each claim of ``CLAIMS``, the paper's rates, each
+    training seed's count here, the difference of the means with its interval, and the verdict."""
+    checked = check_claims(rows)
+    if not checked:
+        return []
+    body = []
+    for text, c in checked:
+        st = c.state
+        paper = f"{PAPER_SUCCESS[c.a][st]:.1f} > {PAPER_SUCCESS[c.b][st]:.1f} %"
+        runs = {
+            m: sorted((r for r in rows if r["name"] == m), key=lambda r: r["seed"])
+            for m in (c.a, c.b)
+        }
+        n = {m: rs[0]["trials_per_state"] * (3 if st == "all" else 1) for m, rs in runs.items()}
+        mean = {c.a: sum(c.rates_a) / len(c.rates_a), c.b: sum(c.rates_b) / len(c.rates_b)}
+        seen = "; ".join(
+            f"{m}: {', '.join(str(r['successes'][st]) for r in rs)} of {n[m]} "
+            f"({100 * mean[m]:.1f} %)"
+            for m, rs in runs.items()
+        )
+        diff = f"{100 * c.difference:+.1f}"
+        if c.interval is not None:
+            diff += f" ({100 * c.interval[0]:+.1f} to {100 * c.interval[1]:+.1f})"
+        body.append([text, paper, seen, diff, c.verdict])
+    return [
+        "",
+        "**The paper's orderings, checked** (`zipdpl.compare`: the difference of the two models' "
+        "mean success rates over training seeds, in points, with its 95 % interval from the "
+        "spread of the seeds' rates, which holds the trials' noise too; a verdict only where the "
+        "interval excludes 0)",
+        "",
+        *_md_table(
+            [
+                "the paper's claim",
+                "paper (Table I)",
+                "here: bags opened per training seed (mean)",
+                "difference (95 % interval)",
+                "verdict",
+            ],
+            body,
+        ),
+    ]
+
+
+def tables_markdown(rows: list[dict], orderings: bool = True) -> str:
+    """Tables I and II as Markdown: simulated (mean +- std over training seeds) beside the paper;
+    with ``orderings``, then the paper's orderings of the models checked (``claims_markdown``)."""
     agg = aggregate(rows)
     states = list(BAG_STATES)
     columns = [f"({s})" for s in states]
@@ -308,6 +415,8 @@ def tables_markdown(rows: list[dict]) -> str:
             ],
         ),
     ]
+    if orderings:
+        lines += claims_markdown(rows)
     epochs = sorted({e for a in agg.values() for e in a["epochs"]})
     trials = sorted({a["trials"] for a in agg.values()})
     lines += [

@@ -6,29 +6,28 @@ epochs; batch 18; Adam. The predictions for t+1 are compared with the data at t+
 ``AlphaSchedule``).
 
     python -m zipdpl train --variant D --data data/demos --seed 0 --out out/train/D   # the recipe
-    python -m zipdpl train ... --resume              # continue an interrupted run exactly
-    python -m zipdpl train ... --overwrite           # replace the run in --out
     python -m zipdpl train ... --full                # the paper's setting (10,000 epochs; a GPU)
-    python -m zipdpl train ... --set num_points=8    # any ModelConfig field
 
-The defaults are this project's recipe, each departure from the paper a setting (docs/training.md
-measures them): the joints predicted as a step from the present ones (``joint_output="step"``),
-the expert's commands as labels (``labels="commands"``), 150 epochs of 100-tick windows drawn
-within each demo's motion, the last ending where the motion ends (``window_to_end``), lr 3e-3. It
-trains model D on the 36 demos in about 15 minutes at one thread on this project's 2-core CPU;
-docs/results.md has what the shipped D it made opens. ``--full`` sets the paper's: 10,000 epochs
-of whole sequences at lr 1e-3, the alpha ramp over the first 1,000, the printed g_a, the next
-joints as labels, the angle output.
+(the command and its flags: zipdpl/train_cli.py). From Python:
 
-The run folder holds ``checkpoint.pt`` (the latest, every ``--checkpoint-every`` epochs; what
-``--resume`` and the policy load), ``log.jsonl`` (one line per epoch: every loss term, alpha, the
+    train(TrainConfig(variant="D", data="data/demos", out="out/train/D"))
+
+The defaults are this project's recipe, each departure from the paper a setting whose reasons and
+measurements are in docs/training.md: the joints predicted as a step from the present ones
+(``ModelConfig.joint_output``), the expert's commands as labels (``labels``), 100-tick windows
+drawn within each demo's motion, the last ending where the motion ends (``window_to_end``), lr
+3e-3, 150 epochs.
+
+``train`` is the loop and nothing else. Three plain hooks (``Hooks``) let a study change it without
+a switch here: the forward function (how the model runs over a batch; default: teacher forcing, as
+the paper), the window sampler (which windows an epoch trains on) and the learning-rate schedule.
+The studies that use them (burn-in, feedback, a cosine schedule) live in zipdpl/research/.
+
+The run folder holds ``checkpoint.pt`` (the latest, every ``checkpoint_every`` epochs; what a
+resumed run and the policy load), ``log.jsonl`` (one line per epoch: every loss term, alpha, the
 validation terms, and on validation epochs the held-out demos' teacher-forced next-step error of
 the arm joints in mrad against their labels, ``val_next_step_mrad``, beside copying the present
-joints, ``val_copy_mrad``) and ``loss.png``. The command refuses to start a fresh run in a folder
-that holds a checkpoint or a log: ``--resume`` continues it, ``--overwrite`` replaces it. A run
-resumed before its first checkpoint starts from epoch 0, and says so.
-
-From Python: ``train(TrainConfig(variant="D", data="data/demos", out="out/train/D"))``.
+joints, ``val_copy_mrad``) and ``loss.png``.
 
 Plumbing worth knowing: every random draw (initial weights, batch order, input noise) comes from
 ``seed``; checkpoints hold the random generators' states too, so a resumed run ends with the same
@@ -36,13 +35,12 @@ weights, bit for bit, as one that never stopped (tests/test_train.py checks it).
 plain tensors and Python values, loaded with ``torch.load(weights_only=True)``.
 """
 
-import argparse
 import dataclasses
 import json
-import math
 import os
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -54,24 +52,17 @@ import zipdpl
 from zipdpl.atomic import write_text
 from zipdpl.checkpoint import (
     RUN_CHECKPOINT,
-    config_from_dict,
+    check_resumable,
     config_to_dict,
     load_checkpoint,
-    release_checkpoint,
     save_checkpoint,
 )
 from zipdpl.checks import check_int, check_number
 from zipdpl.data import LABELS, DemoDataset, add_noise, find_demos, split_demos
-from zipdpl.fastmode import say
 from zipdpl.losses import AlphaSchedule, combined_loss
-from zipdpl.model import (
-    RECIPE_JOINT_OUTPUT,
-    DeepPredictiveModel,
-    ModelConfig,
-    get_variant,
-    model_name,
-)
+from zipdpl.model import DeepPredictiveModel, ModelConfig, ModelOutput, get_variant, model_name
 from zipdpl.perf import flush_denormals, keep_freed_memory
+from zipdpl.runlock import run_lock
 
 LOG = "log.jsonl"
 PAPER_EPOCHS = 10_000
@@ -80,29 +71,25 @@ DEFAULT_EPOCHS = 150
 
 @dataclass
 class TrainConfig:
-    """One training run. Defaults: the paper's setup, with epochs chosen for a 2-core CPU."""
+    """One training run. Defaults: this project's recipe (module docstring); ``--full`` in
+    zipdpl/train_cli.py gives the paper's setting."""
 
     variant: str = "D"
     """Model of the paper's Evaluation, "A" .. "E" (``zipdpl.model.VARIANTS``)."""
     overrides: dict = field(default_factory=dict)
-    """ModelConfig fields to change on top of the variant, e.g. ``{"num_points": 8}``."""
+    """ModelConfig fields to change on top of the variant, e.g. ``{"num_points": 8}`` or the
+    paper's joint output ``{"joint_output": "angle"}``."""
     data: str = "data/demos"
     """Folder of demo .npz files (``python -m zipdpl collect``)."""
     out: str = "out/train/D"
     """Run folder: checkpoint.pt, log.jsonl, loss.png."""
     epochs: int = DEFAULT_EPOCHS
-    """Passes over the training set (the paper: 10,000; ``full=True``)."""
+    """Passes over the training set (the paper: 10,000)."""
     batch_size: int = 18
-    """Sequences per batch (the paper: 18)."""
+    """Sequences (or windows) per batch (the paper: 18)."""
     lr: float = 3e-3
-    """Adam's learning rate (the paper's setup: Adam's default 1e-3; the recipe's windows give
-    twice the updates, of smaller batches of time, and take 3e-3: docs/training.md)."""
-    lr_schedule: str = "constant"
-    """"constant": ``lr`` throughout (the paper's Adam); "cosine": ``lr`` x (1 + cos(pi x epoch /
-    epochs)) / 2, set at the start of each epoch (epochs, not batches, are counted), falling from
-    ``lr`` to near 0 at the last epoch (Loshchilov and Hutter, SGDR, 2017), so the final weights
-    are not the last of a noisy walk. ``--resume`` with other ``epochs`` stretches the curve from
-    where it is."""
+    """Adam's learning rate (the paper: Adam's default 1e-3; the recipe's windows give more,
+    shorter updates and take 3e-3: docs/training.md)."""
     betas: tuple = (0.9, 0.999)
     """Adam's betas."""
     seed: int = 0
@@ -113,49 +100,27 @@ class TrainConfig:
     """Std of Gaussian noise added to input images, in [0, 1] units (targets stay clean)."""
     joints_noise: float = 0.005
     """Std of Gaussian noise added to input joints, in [0, 1] units (the demos span 0.1..0.9):
-    about one tick's motion. 0.05 did no better or worse at 100 epochs (docs/training.md)."""
+    about one tick's motion (docs/training.md)."""
     joint_loss: str = "per_joint"
-    """How g_a (SMT variants) is averaged: "per_joint", over the M joints (the usual cross-entropy,
-    J = 1000 times Eq. AngleLoss), or "paper", over M x J as Eq. AngleLoss prints it. With "paper",
-    g_a is so small beside g_i that the LSTM learns the joints only once the image loss has
-    settled: after 12 epochs (24 updates) model D still predicts every joint's mean, 0.1-0.35 rad
-    off, where "per_joint" has started to follow them (docs/results.md). The paper's 10,000 epochs
-    leave time for that; a CPU run of a few hundred does not. ``--full`` uses "paper"."""
+    """How g_a (SMT variants) is averaged: "per_joint", over the M joints (the usual
+    cross-entropy, J = 1000 times Eq. AngleLoss), or "paper", over M x J as Eq. AngleLoss prints
+    it, which leaves g_a so small beside g_i that a short run learns the joints late
+    (docs/training.md). ``--full`` uses "paper"."""
     window: int | None = 100
     """Train on windows of this many ticks instead of whole sequences (None: whole sequences, as
-    the paper; the recipe: 100). Each epoch cuts T // window windows from every demo, the first at
-    tick 0 (where a trial starts), the last ending where the motion ends (``window_to_end``), the
-    others at random ticks of the demo's motion (not in the frames it holds after an early
-    success, which teach only to stand still: docs/training.md), and shuffles them; each window
-    starts from a zero LSTM state (``burn_in``: from the trial's). The same compute then makes
-    T // window times more updates, from batches mixed over demos and times."""
+    the paper). Each epoch cuts T // window windows from every demo, the first at tick 0 (where a
+    trial starts), the others within the demo's motion (not in the frames it holds after an early
+    success), and shuffles them; each window starts from a zero LSTM state. The same compute then
+    makes T // window times more updates, from batches mixed over demos and times."""
     window_to_end: bool = True
     """With ``window`` (and two or more windows per demo): the last of each demo's windows ends at
-    the last tick of its motion, the first starts at tick 0, those between at random (the recipe;
-    False: all but the first at random). Drawn at random, a window covers a tick near the end of
-    the motion in few epochs: the last tick of a (ii) demo whose motion lasts 173 ticks falls in
-    a random 100-tick window in 1 of 74 epochs, so the end of the pull, where a slow arm runs out
-    of time, was the least trained (docs/research-log.md)."""
-    burn_in: bool = False
-    """With ``window``: start each window's LSTM from the state it has in a trial at that tick,
-    the model run without gradient over the demo's ticks before the window (from tick 0, with the
-    same input noise), instead of from a zero state. In a trial the LSTM runs the whole 10 s from
-    tick 0; windows from a zero state never show it a state older than ``window`` ticks. Not in
-    the paper (it trains whole sequences); "burn-in" as in recurrent replay (Kapturowski et al.,
-    R2D2, 2019). docs/research-log.md measures it."""
+    the last tick of its motion, those between the first and the last at random (False: all but
+    the first at random). At random, the end of a long pull falls in few windows, and that is where
+    a slow arm runs out of time (docs/training.md)."""
     labels: str = "commands"
     """What the joint predictions learn: "commands", the arm targets the expert sent at t (the
     robot is driven by commands, and its servos move a little less per tick than commanded), or
     "next_joints", the joints measured at t + 1 (the paper). ``zipdpl.data.demo_labels``."""
-    joint_output: str = RECIPE_JOINT_OUTPUT
-    """``ModelConfig.joint_output`` for every variant: "step", the step from the present joints
-    (this project's recipe), or "angle", the joints at t+1 themselves (the paper). An entry in
-    ``overrides`` wins. docs/training.md gives both measured."""
-    feedback: float = 0.0
-    """Share of the model's own joint prediction in its joint input during training, from the
-    second tick on: joints_in_t = (1 - feedback) joints_t + feedback x prediction_t. 0: teacher
-    forcing, as the paper. Not in the paper, measured and not adopted: a study,
-    zipdpl/research/feedback.py (docs/research-log.md)."""
     alpha_start: float = 1e-4
     """alpha at epoch 0 (the paper: 1e-4)."""
     alpha_end: float = 0.1
@@ -170,41 +135,192 @@ class TrainConfig:
     """"auto" (CUDA when present, else CPU), "cpu" or "cuda"."""
     threads: int | None = None
     """CPU threads for torch (None: torch's default, all cores)."""
+    allow_other_scene: bool = False
+    """Train on demos recorded on another scene version than the simulator's (refused by
+    default: they would teach motions this simulator does not reward)."""
 
     def model_config(self) -> ModelConfig:
-        return get_variant(self.variant, **{"joint_output": self.joint_output, **self.overrides})
+        return get_variant(self.variant, **self.overrides)
 
     def name(self) -> str:
-        """The model trained: "D", or "D+num_points=8" for a changed variant."""
-        return model_name(self.variant, self.model_config())
+        """The model trained (``zipdpl.model.model_name``): "D", or "D+num_points=8"."""
+        return model_name(self.model_config())
 
     def joints_weight(self) -> float:
         """The weight of g_a in g (see ``joint_loss``); 1 without SMT (MSE of the joints)."""
         cfg = self.model_config()
         return float(cfg.bins) if (self.joint_loss == "per_joint" and cfg.use_smt) else 1.0
 
-    def lr_at(self, epoch: int) -> float:
-        """Adam's learning rate in ``epoch`` (``lr_schedule``)."""
-        if self.lr_schedule == "cosine":
-            return self.lr * 0.5 * (1.0 + math.cos(math.pi * epoch / self.epochs))
-        return self.lr
-
     def schedule(self) -> AlphaSchedule:
         end = self.alpha_end_epoch or max(1, self.epochs // 10)
         return AlphaSchedule(self.alpha_start, self.alpha_end, end)
-
-
-LR_SCHEDULES = ("constant", "cosine")
-ABSENT_MEANS = {"window_to_end": False, "burn_in": False, "lr_schedule": "constant"}
-"""Settings added after runs were saved, and what a run whose checkpoint lacks them did (for
-``resume``: such a run is not taken for one of today's recipe)."""
 
 
 class TrainingDiverged(RuntimeError):
     """A loss term became NaN or inf; the last good checkpoint is kept."""
 
 
+# ---- the hooks: where a study plugs into the loop ----------------------------------------------
+
+
+@dataclass
+class Batch:
+    """One batch of training windows, as the forward hook sees it."""
+
+    inputs: dict
+    """What the model takes: image, tactile, joints (B, T, ...), with the input noise."""
+    targets: dict
+    """The same windows without noise, and their joint labels ``joints_target``."""
+    items: torch.Tensor
+    """(B,) the demo (an index into ``dataset``) of each window."""
+    starts: torch.Tensor | None
+    """(B,) the tick each window starts at (None: whole sequences)."""
+    dataset: DemoDataset
+    """The training set the windows were cut from."""
+    generator: torch.Generator
+    """The run's generator (batch order, input noise): a hook that draws takes from it."""
+    noise: tuple
+    """(image std, joints std) of the input noise."""
+
+
+def teacher_forcing(model: DeepPredictiveModel, batch: Batch) -> ModelOutput:
+    """The paper's forward pass: the model over whole windows, taking the data's joints at
+    every t, from a zero LSTM state."""
+    x = batch.inputs
+    return model(x["image"], x["tactile"] if model.cfg.use_tactile else None, x["joints"])
+
+
+def epoch_windows(tc: "TrainConfig", dataset: DemoDataset, gen: torch.Generator) -> tuple:
+    """One epoch's training items: (demo indices, window starts or None), shuffled: whole
+    sequences (``window`` None, the paper) or windows (``window_starts``)."""
+    if tc.window is None:
+        return torch.randperm(len(dataset), generator=gen), None
+    return window_starts(dataset, tc.window, gen, tc.window_to_end)
+
+
+@dataclass(frozen=True)
+class Hooks:
+    """The parts of the loop a study may replace (defaults: the recipe). ``settings`` names what
+    the hooks do, as the checkpoint's ``train_config`` records it, so that a run is resumed only
+    with the same hooks (e.g. ``{"burn_in": True}``: zipdpl/research/burn_in.py)."""
+
+    forward: Callable[[DeepPredictiveModel, Batch], ModelOutput] = teacher_forcing
+    """``f(model, batch)`` -> the model's outputs over the batch."""
+    windows: Callable[["TrainConfig", DemoDataset, torch.Generator], tuple] = epoch_windows
+    """``f(tc, dataset, generator)`` -> one epoch's (items, starts)."""
+    lr: Callable[["TrainConfig", int], float] | None = None
+    """``f(tc, epoch)`` -> Adam's learning rate in that epoch (None: ``tc.lr`` throughout)."""
+    settings: dict = field(default_factory=dict)
+    """What the hooks stand for in the run's record (default: nothing changed)."""
+
+
 # ---- the training loop -------------------------------------------------------------------------
+
+
+def train(
+    tc: TrainConfig,
+    resume: bool = False,
+    progress_bar: bool = True,
+    on_epoch=None,
+    hooks: Hooks | None = None,
+):
+    """Train a model on the demos in ``tc.data``; returns (model, path of the final checkpoint).
+
+    ``resume``: continue from ``tc.out``/checkpoint.pt (same settings required). ``on_epoch``:
+    optional ``f(epoch, model, row)`` called after each epoch with the log row (e.g. to record
+    attention points for a plot). ``hooks``: a study's changes to the loop (``Hooks``). Raises
+    ``TrainingDiverged`` if a loss term turns NaN or inf.
+    """
+    hooks = Hooks() if hooks is None else hooks
+    _check_config(tc)
+    out = Path(tc.out)
+    with run_lock(out):  # one training writes a run folder at a time (zipdpl/runlock.py)
+        _check_writable(out)
+        ckpt_path, log_path = out / RUN_CHECKPOINT, out / LOG
+        device = _setup(tc)
+        train_set, val_set = _datasets(tc)
+
+        torch.manual_seed(tc.seed)  # the initial weights
+        model = DeepPredictiveModel(tc.model_config()).to(device)
+        opt = torch.optim.Adam(model.parameters(), lr=tc.lr, betas=tuple(tc.betas))
+        gen = torch.Generator().manual_seed(tc.seed + 1)  # batch order and input noise
+        record = _run_record(tc, model, train_set, val_set, hooks)  # what every checkpoint holds
+        start, elapsed = _resume(resume, ckpt_path, log_path, record, model, opt, gen, tc)
+        if start >= tc.epochs:
+            return model.eval(), ckpt_path
+
+        schedule, joints_weight = tc.schedule(), tc.joints_weight()
+        noise = (tc.image_noise, tc.joints_noise)
+        bar = tqdm(
+            range(start, tc.epochs), initial=start, total=tc.epochs, disable=not progress_bar
+        )
+        bar.set_description(f"train {tc.name()}")
+        t0 = time.time()
+        for epoch in bar:
+            # --- the paper's method: one epoch of Adam on g, alpha raised per epoch ---
+            alpha = schedule(epoch)
+            lr = tc.lr if hooks.lr is None else hooks.lr(tc, epoch)
+            for group in opt.param_groups:
+                group["lr"] = lr
+            model.train()
+            items, starts = hooks.windows(tc, train_set, gen)
+            sums: dict[str, float] = {}
+            for i in range(0, len(items), tc.batch_size):
+                idx = items[i : i + tc.batch_size]
+                first = None if starts is None else starts[i : i + tc.batch_size]
+                clean = train_set.batch(idx, first, tc.window if first is not None else None)
+                noisy = add_noise(clean, *noise, generator=gen)
+                batch = Batch(
+                    _to(noisy, device), _to(clean, device), idx, first, train_set, gen, noise
+                )
+                try:
+                    lt = update(model, opt, batch, alpha, joints_weight, hooks.forward)
+                except TrainingDiverged as e:
+                    bar.close()
+                    raise _diverged(e, epoch, ckpt_path) from None
+                for k, v in lt.as_dict().items():
+                    sums[k] = sums.get(k, 0.0) + v * len(idx)
+
+            # --- plumbing: the log row, validation, the checkpoint ---
+            row = {"epoch": epoch, "alpha": alpha, "lr": lr}
+            row.update({k: v / len(items) for k, v in sums.items()})
+            if val_set is not None and ((epoch + 1) % tc.val_every == 0 or epoch + 1 == tc.epochs):
+                row.update(validation_row(model, val_set, alpha, joints_weight))
+            row["time"] = round(elapsed + time.time() - t0, 2)
+            _append_log(log_path, row)
+            bar.set_postfix({k: f"{row[k]:.4g}" for k in ("total", "image", "joints") if k in row})
+            if on_epoch is not None:
+                on_epoch(epoch, model, row)
+            if (epoch + 1) % tc.checkpoint_every == 0 or epoch + 1 == tc.epochs:
+                state = _training_state(model, opt, gen, epoch + 1, alpha)
+                save_checkpoint(ckpt_path, {**record, **state})
+        bar.close()
+        try:
+            plot_log(log_path, out / "loss.png")
+        except Exception as e:  # a plot must never lose a finished run
+            print(f"could not plot the loss log: {e}", file=sys.stderr)
+        return model.eval(), ckpt_path
+
+
+def batch_loss(model, batch: Batch, alpha: float, joints_weight: float = 1.0, forward=None):
+    """The combined loss g of one batch: the model run over ``batch.inputs`` by ``forward``
+    (default ``teacher_forcing``), its predictions compared with ``batch.targets`` (the joint
+    predictions with their labels ``joints_target`` where the dataset has them, else with the
+    next joints)."""
+    out = (forward or teacher_forcing)(model, batch)
+    t = batch.targets
+    return combined_loss(
+        out,
+        t["image"],
+        t["tactile"],
+        t.get("joints_target", t["joints"]),
+        alpha,
+        smt=getattr(model, "smt", None),
+        joints_weight=joints_weight,
+    )
+
+
+# ---- the loop's plumbing -----------------------------------------------------------------------
 
 
 def pick_device(name: str) -> torch.device:
@@ -220,43 +336,144 @@ def pick_device(name: str) -> torch.device:
 def _check_config(tc: TrainConfig):
     for name in ("epochs", "batch_size", "checkpoint_every", "val_every"):
         check_int(name, getattr(tc, name))
+    check_int("seed", tc.seed, 0)
+    check_int("val_demos", tc.val_demos, 0)
+    check_int("threads", tc.threads, 1, none=True)
     for name in ("image_noise", "joints_noise"):
         check_number(name, getattr(tc, name), 0, 1)
+    for name in ("alpha_start", "alpha_end"):
+        check_number(name, getattr(tc, name), 0, 1, lo_open=True, hi_open=False)
+    check_int("alpha_end_epoch", tc.alpha_end_epoch, 1, none=True, what="epochs")
     if tc.labels not in LABELS:
         raise ValueError(f"labels: expected one of {LABELS}, got {tc.labels!r}")
     if tc.joint_loss not in ("per_joint", "paper"):
         raise ValueError(f"joint_loss: expected 'per_joint' or 'paper', got {tc.joint_loss!r}")
     check_int("window", tc.window, 2, none=True, what="ticks")
-    if tc.burn_in and (tc.window is None or tc.feedback):
-        raise ValueError(
-            "burn_in: needs windows (window = None trains whole sequences from tick 0) and "
-            f"teacher forcing (feedback = 0); got window={tc.window}, feedback={tc.feedback}"
-        )
-    check_number("feedback", tc.feedback, 0, 1, hi_open=False)
     check_number("lr", tc.lr, 0, 1, lo_open=True)
-    if tc.lr_schedule not in LR_SCHEDULES:
-        raise ValueError(f"lr_schedule: expected one of {LR_SCHEDULES}, got {tc.lr_schedule!r}")
+    if not str(tc.out).strip():
+        raise ValueError("out: expected a run folder, got an empty path")
+    tc.model_config()  # the variant and its overrides
 
 
-def _step(lt, opt, epoch, ckpt_path, bar):
-    """One Adam step on the loss ``lt``, or ``TrainingDiverged`` if a term is NaN or inf."""
+def _check_writable(out: Path):
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise ValueError(f"--out {out}: no permission to write in this folder")
+
+
+def _setup(tc: TrainConfig) -> torch.device:
+    """The device and the CPU's settings for the run."""
+    device = pick_device(tc.device)
+    if tc.threads is not None:
+        torch.set_num_threads(tc.threads)
+    keep_freed_memory()  # reuse freed activations (zipdpl/perf.py)
+    flush_denormals()  # subnormal floats as zero, twice as fast late in a run (zipdpl/perf.py)
+    return device
+
+
+def _datasets(tc: TrainConfig) -> tuple:
+    """The training set and the validation set (None with ``val_demos`` 0)."""
+    train_files, val_files = split_demos(find_demos(tc.data), tc.val_demos, tc.seed)
+    train_set = DemoDataset(train_files, labels=tc.labels, allow_other_scene=tc.allow_other_scene)
+    if tc.window is not None and tc.window > train_set.length:
+        raise ValueError(
+            f"window: {tc.window} ticks is longer than the demos ({train_set.length} ticks)"
+        )
+    other = tc.allow_other_scene
+    val_set = DemoDataset(val_files, train_set.bounds, tc.labels, other) if val_files else None
+    return train_set, val_set
+
+
+def _run_record(tc, model, train_set, val_set, hooks: Hooks) -> dict:
+    """What every checkpoint of the run holds besides the training state (zipdpl/checkpoint.py)."""
+    return {
+        "format": "zipdpl-checkpoint",
+        "version": zipdpl.__version__,
+        "variant": tc.variant,
+        "config": config_to_dict(model.cfg),
+        "bounds": train_set.bounds.to_dict(),
+        "command_offset": train_set.command_offset.clone(),
+        "train_config": {**_jsonable(dataclasses.asdict(tc)), **hooks.settings},
+        "train_files": [f.name for f in train_set.files],
+        "val_files": [f.name for f in val_set.files] if val_set else [],
+        "demo_seeds": list(train_set.seeds) + (list(val_set.seeds) if val_set else []),
+        "scene_version": train_set.scene_version,
+    }
+
+
+def _training_state(model, opt, gen, epoch: int, alpha: float) -> dict:
+    """What a resumed run needs: the weights, Adam's state and the random generators."""
+    return {
+        "model": {k: v.detach().cpu() for k, v in model.state_dict().items()},
+        "optimizer": opt.state_dict(),
+        "epoch": epoch,
+        "alpha": alpha,
+        "rng": gen.get_state(),
+        "torch_rng": torch.get_rng_state(),
+    }
+
+
+def _resume(resume, ckpt_path, log_path, record, model, opt, gen, tc) -> tuple[int, float]:
+    """Load the run's checkpoint into ``model``, ``opt`` and ``gen`` where ``resume`` (its
+    settings checked by ``zipdpl.checkpoint.check_resumable``); returns (first epoch to train,
+    seconds the run has taken so far)."""
+    if resume and ckpt_path.exists():
+        ckpt = load_checkpoint(ckpt_path)
+        defaults = _jsonable(dataclasses.asdict(TrainConfig()))
+        check_resumable(ckpt, ckpt_path, record, defaults, tc.data)
+        model.load_state_dict(ckpt["model"])
+        try:
+            opt.load_state_dict(ckpt["optimizer"])
+            gen.set_state(ckpt["rng"])
+            torch.set_rng_state(ckpt["torch_rng"])
+        except (RuntimeError, ValueError, TypeError, KeyError) as e:
+            raise ValueError(
+                f"{ckpt_path}: its optimizer or random-generator state cannot be restored "
+                f"({str(e).splitlines()[0] if str(e) else type(e).__name__}): a damaged run; "
+                "--overwrite starts it again"
+            ) from None
+        start = ckpt["epoch"]
+        _truncate_log(log_path, start)
+        done = read_log(log_path) if start else []
+        return start, (done[-1]["time"] if done else 0.0)  # the log's time counts every part
+    if resume:  # a fresh run: no rows of an earlier one (e.g. killed before its first checkpoint)
+        killed = " (a run killed before it wrote one: its log is dropped)"
+        print(
+            f"resume: no checkpoint {ckpt_path}, so training starts from epoch 0"
+            + (killed if log_path.exists() else ""),
+            flush=True,
+        )
+    log_path.unlink(missing_ok=True)
+    return 0, 0.0
+
+
+def _to(batch: dict, device) -> dict:
+    return {k: v.to(device) for k, v in batch.items()}
+
+
+def update(model, opt, batch: Batch, alpha: float, joints_weight: float = 1.0, forward=None):
+    """One Adam step on the combined loss g of ``batch`` (``batch_loss``); returns its terms, or
+    raises ``TrainingDiverged`` (before the step) if a term is NaN or inf. ``bench model`` times
+    this same update."""
+    lt = batch_loss(model, batch, alpha, joints_weight, forward)
     terms = lt.as_dict()
     bad = [k for k, v in terms.items() if not np.isfinite(v)]
     if bad:
-        bar.close()
-        good = load_checkpoint(ckpt_path)["epoch"] if ckpt_path.exists() else None
-        raise TrainingDiverged(
-            f"loss term {bad[0]!r} became {terms[bad[0]]} at epoch {epoch}; "
-            + (
-                f"the last good checkpoint {ckpt_path} (epoch {good}) is kept"
-                if good is not None
-                else "no checkpoint had been written yet"
-            )
-            + ". Try a smaller --lr."
-        )
+        raise TrainingDiverged(f"loss term {bad[0]!r} became {terms[bad[0]]}")
     opt.zero_grad(set_to_none=True)
     lt.total.backward()
     opt.step()
+    return lt
+
+
+def _diverged(e: TrainingDiverged, epoch: int, ckpt_path: Path) -> TrainingDiverged:
+    """``update``'s error, with the epoch and the checkpoint that the run keeps."""
+    good = load_checkpoint(ckpt_path)["epoch"] if ckpt_path.exists() else None
+    kept = (
+        f"the last good checkpoint {ckpt_path} (epoch {good}) is kept"
+        if good is not None
+        else "no checkpoint had been written yet"
+    )
+    return TrainingDiverged(f"{e} at epoch {epoch}; {kept}. Try a smaller --lr.")
 
 
 def window_starts(dataset: DemoDataset, window: int, gen: torch.Generator, to_end=False):
@@ -277,257 +494,35 @@ def window_starts(dataset: DemoDataset, window: int, gen: torch.Generator, to_en
 
 
 @torch.no_grad()
-def burn_in_state(model, dataset: DemoDataset, idx, starts, noise, gen, device) -> tuple:
-    """``TrainConfig.burn_in``: the LSTM state (h, c), each (1, B, hidden), at each window's
-    start: the model run teacher-forced, without gradient, over ticks 0 .. start-1 of its demo
-    (zero where the window starts at tick 0). ``noise``: (image, joints) std, as the window's."""
-    hidden = model.cfg.hidden
-    h = torch.zeros(1, len(idx), hidden, device=device)  # (1, B, hidden)
-    c = torch.zeros_like(h)
-    for j in torch.nonzero(starts > 0).flatten().tolist():
-        s = int(starts[j])
-        seq = dataset.batch(idx[j : j + 1])  # the whole demo, (1, T, ...)
-        pre = {k: v[:, :s] for k, v in seq.items()}  # ticks 0 .. s-1
-        pre = add_noise(pre, *noise, generator=gen)
-        pre = {k: v.to(device) for k, v in pre.items()}
-        tactile = pre["tactile"] if model.cfg.use_tactile else None
-        out = model(pre["image"], tactile, pre["joints"])
-        h[:, j], c[:, j] = out.state[0][:, 0], out.state[1][:, 0]
-    return h, c
-
-
-def batch_loss(
-    model,
-    inputs: dict,
-    targets: dict,
-    alpha: float,
-    joints_weight: float = 1.0,
-    feedback=0.0,
-    state=None,
-):
-    """The combined loss g of one batch: the model run over ``inputs`` (image, tactile, joints,
-    as ``DemoDataset.batch`` gives them; ``feedback`` as in ``TrainConfig``), its predictions
-    compared with ``targets`` (the joint predictions with ``targets["joints_target"]`` where the
-    demos carry their own labels, zipdpl/research/blend.py; else with the next joints).
-    ``state``: the LSTM's initial (h, c) (``burn_in_state``; None: zeros)."""
-    tactile = inputs["tactile"] if model.cfg.use_tactile else None
-    if feedback:  # a study, measured and not adopted (zipdpl/research/feedback.py)
-        from zipdpl.research.feedback import forward_with_feedback
-
-        out = forward_with_feedback(model, inputs["image"], tactile, inputs["joints"], feedback)
-    else:  # teacher forcing, as the paper
-        out = model(inputs["image"], tactile, inputs["joints"], state)
-    return combined_loss(
-        out,
-        targets["image"],
-        targets["tactile"],
-        targets.get("joints_target", targets["joints"]),
-        alpha,
-        smt=getattr(model, "smt", None),
-        joints_weight=joints_weight,
-    )
-
-
-def train(tc: TrainConfig, resume: bool = False, progress_bar: bool = True, on_epoch=None):
-    """Train a model on the demos in ``tc.data``; returns (model, path of the final checkpoint).
-
-    ``resume``: continue from ``tc.out``/checkpoint.pt (same settings required). ``on_epoch``:
-    optional ``f(epoch, model, row)`` called after each epoch with the log row (e.g. to record
-    attention points for a plot). Raises ``TrainingDiverged`` if a loss term turns NaN or inf.
-    """
-    _check_config(tc)
-    cfg = tc.model_config()
-    schedule = tc.schedule()
-    out = Path(tc.out)
-    ckpt_path, log_path = out / RUN_CHECKPOINT, out / LOG
-    device = pick_device(tc.device)
-    if tc.threads is not None:
-        torch.set_num_threads(tc.threads)
-    keep_freed_memory()  # plumbing: reuse freed activations (zipdpl/perf.py)
-    flush_denormals()  # plumbing: subnormal floats as zero, twice as fast late in a run (perf.py)
-
-    files = find_demos(tc.data)
-    train_files, val_files = split_demos(files, tc.val_demos, tc.seed)
-    train_set = DemoDataset(train_files, labels=tc.labels)
-    if tc.window is not None and tc.window > train_set.length:
-        raise ValueError(
-            f"window: {tc.window} ticks is longer than the demos ({train_set.length} ticks)"
-        )
-    val_set = DemoDataset(val_files, train_set.bounds, tc.labels) if val_files else None
-
-    torch.manual_seed(tc.seed)  # the initial weights
-    model = DeepPredictiveModel(cfg).to(device)
-    opt = torch.optim.Adam(model.parameters(), lr=tc.lr, betas=tuple(tc.betas))
-    gen = torch.Generator().manual_seed(tc.seed + 1)  # batch order and input noise
-    start = 0
-    if resume and ckpt_path.exists():
-        ckpt = load_checkpoint(ckpt_path)
-        if "optimizer" not in ckpt:
-            raise ValueError(
-                f"{ckpt_path}: a released checkpoint (no optimizer state) cannot resume"
-            )
-        if ckpt["config"] != config_to_dict(cfg) or ckpt["variant"] != tc.variant:
-            raise ValueError(
-                f"{ckpt_path}: the run there is variant {ckpt['variant']} with "
-                f"{config_from_dict(ckpt['config']).differences()}; you asked for variant "
-                f"{tc.variant} with {cfg.differences()}: use another --out or the same settings"
-            )
-        saved = ckpt.get("train_config", {})
-        now = _jsonable(dataclasses.asdict(tc))
-        # A setting added after the run was saved counts as what that run did: its default then
-        saved = {**_jsonable(dataclasses.asdict(TrainConfig())), **ABSENT_MEANS, **saved}
-        changed = {
-            k: (saved.get(k), now[k])
-            for k in now
-            if k not in ("epochs", "device", "threads", "out") and saved.get(k) != now[k]
-        }
-        if changed:
-            raise ValueError(
-                f"{ckpt_path}: cannot resume with changed settings {changed} (saved, asked)"
-            )
-        if ckpt.get("scene_version") != train_set.scene_version:
-            raise ValueError(
-                f"{ckpt_path}: the run there trained on demos of scene version "
-                f"{ckpt.get('scene_version')!r}, {tc.data} holds scene version "
-                f"{train_set.scene_version!r}: use another --out, or --overwrite to start again"
-            )
-        model.load_state_dict(ckpt["model"])
-        opt.load_state_dict(ckpt["optimizer"])
-        gen.set_state(ckpt["rng"])
-        torch.set_rng_state(ckpt["torch_rng"])
-        start = ckpt["epoch"]
-        _truncate_log(log_path, start)
-    else:  # a fresh run: no rows of an earlier one (e.g. killed before its first checkpoint)
-        if resume:
-            killed = " (a run killed before it wrote one: its log is dropped)"
-            print(
-                f"resume: no checkpoint {ckpt_path}, so training starts from epoch 0"
-                + (killed if log_path.exists() else ""),
-                flush=True,
-            )
-        log_path.unlink(missing_ok=True)
-    done = read_log(log_path) if start else []
-    elapsed = done[-1]["time"] if done else 0.0  # the log's time counts every part of a run
-    if start >= tc.epochs:
-        return model.eval(), ckpt_path
-
-    payload_static = {
-        "format": "zipdpl-checkpoint",
-        "version": zipdpl.__version__,
-        "variant": tc.variant,
-        "config": config_to_dict(cfg),
-        "bounds": train_set.bounds.to_dict(),
-        "command_offset": train_set.command_offset.clone(),
-        "train_config": _jsonable(dataclasses.asdict(tc)),
-        "train_files": [f.name for f in train_files],
-        "val_files": [f.name for f in val_files],
-        "demo_seeds": list(train_set.seeds) + (list(val_set.seeds) if val_set else []),
-        "scene_version": train_set.scene_version,
-    }
-
-    def checkpoint(epoch, alpha):
-        save_checkpoint(
-            ckpt_path,
-            {
-                **payload_static,
-                "model": {k: v.detach().cpu() for k, v in model.state_dict().items()},
-                "optimizer": opt.state_dict(),
-                "epoch": epoch,
-                "alpha": alpha,
-                "rng": gen.get_state(),
-                "torch_rng": torch.get_rng_state(),
-            },
-        )
-
-    n = len(train_set)
-    joints_weight = tc.joints_weight()
-    bar = tqdm(
-        range(start, tc.epochs),
-        initial=start,
-        total=tc.epochs,
-        desc=f"train {tc.name()}",
-        disable=not progress_bar,
-    )
-    t0 = time.time()
-    for epoch in bar:
-        alpha = schedule(epoch)
-        lr = tc.lr_at(epoch)
-        for group in opt.param_groups:
-            group["lr"] = lr
-        model.train()
-        sums: dict[str, float] = {}
-        if tc.window is None:  # the paper: batches of whole sequences
-            items, starts = torch.randperm(n, generator=gen), None
-        else:
-            items, starts = window_starts(train_set, tc.window, gen, tc.window_to_end)
-        m = len(items)
-        for i in range(0, m, tc.batch_size):
-            idx = items[i : i + tc.batch_size]
-            if starts is None:
-                clean = train_set.batch(idx)
-            else:
-                clean = train_set.batch(idx, starts[i : i + tc.batch_size], tc.window)
-            noisy = add_noise(clean, tc.image_noise, tc.joints_noise, generator=gen)
-            clean = {k: v.to(device) for k, v in clean.items()}
-            noisy = {k: v.to(device) for k, v in noisy.items()}
-            state = None
-            if tc.burn_in:
-                noise = (tc.image_noise, tc.joints_noise)
-                state = burn_in_state(
-                    model, train_set, idx, starts[i : i + tc.batch_size], noise, gen, device
-                )
-            lt = batch_loss(model, noisy, clean, alpha, joints_weight, tc.feedback, state)
-            _step(lt, opt, epoch, ckpt_path, bar)
-            for k, v in lt.as_dict().items():
-                sums[k] = sums.get(k, 0.0) + v * len(idx)
-        row = {"epoch": epoch, "alpha": alpha, "lr": lr, **{k: v / m for k, v in sums.items()}}
-        if val_set is not None and ((epoch + 1) % tc.val_every == 0 or epoch + 1 == tc.epochs):
-            row.update(
-                {
-                    f"val_{k}": v
-                    for k, v in evaluate_loss(
-                        model, val_set, alpha, joints_weight=joints_weight
-                    ).items()
-                }
-            )
-            # the fit in robot units on the held-out demos: the teacher-forced next-step error
-            # of the 7 arm joints, beside copying the present joints (zipdpl/fit.py measures the
-            # same against the expert's commands on fresh trials)
-            err = next_step_joint_error(model, val_set)
-            model.train()
-            row["val_next_step_mrad"] = round(1000 * float(np.mean(err["model"][:7])), 4)
-            row["val_copy_mrad"] = round(1000 * float(np.mean(err["copy"][:7])), 4)
-        row["time"] = round(elapsed + time.time() - t0, 2)
-        _append_log(log_path, row)
-        bar.set_postfix({k: f"{row[k]:.4g}" for k in ("total", "image", "joints") if k in row})
-        if on_epoch is not None:
-            on_epoch(epoch, model, row)
-        if (epoch + 1) % tc.checkpoint_every == 0 or epoch + 1 == tc.epochs:
-            checkpoint(epoch + 1, alpha)
-    bar.close()
-    try:
-        plot_log(log_path, out / "loss.png")
-    except Exception as e:  # a plot must never lose a finished run
-        print(f"could not plot the loss log: {e}", file=sys.stderr)
-    return model.eval(), ckpt_path
-
-
-@torch.no_grad()
 def evaluate_loss(
     model, dataset: DemoDataset, alpha: float, batch_size: int = 18, joints_weight: float = 1.0
 ) -> dict:
-    """Mean loss terms over ``dataset`` without noise (validation)."""
+    """Mean loss terms over ``dataset`` without noise, teacher-forced (validation)."""
     model.eval()
     device = next(model.parameters()).device
     sums: dict[str, float] = {}
     for i in range(0, len(dataset), batch_size):
-        idx = list(range(i, min(i + batch_size, len(dataset))))
-        b = {k: v.to(device) for k, v in dataset.batch(idx).items()}
-        lt = batch_loss(model, b, b, alpha, joints_weight)
+        idx = torch.arange(i, min(i + batch_size, len(dataset)))
+        b = _to(dataset.batch(idx), device)
+        batch = Batch(b, b, idx, None, dataset, None, (0.0, 0.0))
+        lt = batch_loss(model, batch, alpha, joints_weight)
         for k, v in lt.as_dict().items():
             sums[k] = sums.get(k, 0.0) + v * len(idx)
     model.train()
     return {k: v / len(dataset) for k, v in sums.items()}
+
+
+def validation_row(model, val_set: DemoDataset, alpha: float, joints_weight: float) -> dict:
+    """The log's validation fields: every loss term (``val_total``, ...) and the fit in robot
+    units, the teacher-forced next-step error of the 7 arm joints beside copying the present
+    joints (zipdpl/fit.py measures the same against the expert's commands on fresh trials)."""
+    terms = evaluate_loss(model, val_set, alpha, joints_weight=joints_weight)
+    row = {f"val_{k}": v for k, v in terms.items()}
+    err = next_step_joint_error(model, val_set)
+    model.train()
+    row["val_next_step_mrad"] = round(1000 * float(np.mean(err["model"][:7])), 4)
+    row["val_copy_mrad"] = round(1000 * float(np.mean(err["copy"][:7])), 4)
+    return row
 
 
 @torch.no_grad()
@@ -626,159 +621,3 @@ def plot_log(log_path, png_path=None, ax=None):
     if png_path is not None:
         fig.savefig(png_path, dpi=110)
     return ax
-
-
-# ---- the command line --------------------------------------------------------------------------
-
-
-def _parse_value(s: str):
-    for conv in (int, float):
-        try:
-            return conv(s)
-        except ValueError:
-            pass
-    if s.lower() in ("true", "false"):
-        return s.lower() == "true"
-    if "," in s:
-        return tuple(_parse_value(x) for x in s.split(","))
-    return s
-
-
-FULL = {
-    "epochs": PAPER_EPOCHS,
-    "alpha_end_epoch": 1000,
-    "joint_loss": "paper",
-    "lr": 1e-3,
-    "window": None,
-    "burn_in": False,
-    "window_to_end": False,
-    "lr_schedule": "constant",
-    "labels": "next_joints",
-    "joint_output": "angle",
-}
-"""What ``--full`` sets: the paper's setting. 10,000 epochs of whole sequences at Adam's lr 1e-3,
-alpha's ramp over the first 1,000, g_a as printed, the next joints as labels and the joints at
-t+1 as the model's output. A flag typed beside it wins."""
-FAST_EPOCHS = 2  # epochs in the fast mode (ZIPDPL_FAST=1) unless --epochs is typed
-
-
-def parser() -> argparse.ArgumentParser:
-    """The ``train`` command's flags: one per ``TrainConfig`` field (zipdpl/cli.py), plus --full,
-    --set, --resume and --release."""
-    from zipdpl.cli import add_config_flags
-
-    p = argparse.ArgumentParser(prog="python -m zipdpl train", description=__doc__.split("\n")[0])
-    add_config_flags(
-        p,
-        TrainConfig,
-        skip={"overrides"},
-        aliases={"val_demos": ["--val"]},
-        shown={"out": "out/train/VARIANT"},
-    )
-    p.add_argument(
-        "--full",
-        action="store_true",
-        help=f"the paper's setting: {PAPER_EPOCHS} epochs of whole sequences at lr 1e-3, alpha's "
-        "ramp over the first 1000, --joint-loss paper, --labels next_joints, --joint-output "
-        "angle (for a GPU); flags typed beside it win",
-    )
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="FIELD=VALUE",
-        help="override a ModelConfig field, e.g. --set num_points=8 (repeatable)",
-    )
-    run = p.add_mutually_exclusive_group()
-    run.add_argument("--resume", action="store_true", help="continue the run in --out")
-    run.add_argument(
-        "--overwrite",
-        action="store_true",
-        help="delete the run in --out (checkpoint, log, plot) and start afresh; without it, a "
-        "fresh run into a folder that holds one is refused",
-    )
-    p.add_argument(
-        "--release",
-        default=None,
-        metavar="PATH",
-        help="also write the final checkpoint without optimizer state to PATH (for committing)",
-    )
-    return p
-
-
-def config_from_args(argv) -> tuple[TrainConfig, argparse.Namespace]:
-    """The ``TrainConfig`` that ``python -m zipdpl train ARGV`` runs, and the other flags."""
-    from zipdpl.cli import config_flags_given
-
-    p = parser()
-    a = p.parse_args(argv)
-    given = config_flags_given(a, TrainConfig)
-    fields = {**(FULL if a.full else {}), **given}
-    if "epochs" not in given and zipdpl.fast_mode():
-        fields["epochs"] = min(fields.get("epochs", DEFAULT_EPOCHS), FAST_EPOCHS)
-        say(f"{fields['epochs']} epochs", "--epochs")
-    overrides = {}
-    for item in a.set:
-        if "=" not in item:
-            p.error(f"--set expects FIELD=VALUE, got {item!r}")
-        k, v = item.split("=", 1)
-        overrides[k] = _parse_value(v)
-    fields.setdefault("out", f"out/train/{fields.get('variant', TrainConfig.variant)}")
-    tc = TrainConfig(overrides=overrides, **fields)
-    try:
-        tc.model_config()
-        _check_config(tc)
-    except (TypeError, ValueError) as e:
-        p.error(str(e))
-    return tc, a
-
-
-RUN_FILES = (RUN_CHECKPOINT, LOG, "loss.png")  # what a run leaves in its folder
-
-
-def check_fresh_run(out, overwrite: bool = False):
-    """Refuse a fresh run into ``out`` where a run has left its checkpoint or log, unless
-    ``overwrite``: then delete that run's files. (``python -m zipdpl train`` without --resume.)"""
-    out = Path(out)
-    found = [out / name for name in (RUN_CHECKPOINT, LOG) if (out / name).exists()]
-    if not found:
-        return
-    if overwrite:
-        for name in RUN_FILES:
-            (out / name).unlink(missing_ok=True)
-        print(f"--overwrite: deleted the run in {out}")
-        return
-    names = [f.name for f in found]
-    if names[0] == RUN_CHECKPOINT:
-        try:
-            names[0] += f" of epoch {load_checkpoint(out / RUN_CHECKPOINT)['epoch']}"
-        except ValueError:  # unreadable: named without its epoch
-            pass
-    what = ", ".join(names)
-    raise ValueError(
-        f"--out {out} holds a run ({what}): continue it with --resume, replace it with "
-        "--overwrite, or choose another --out"
-    )
-
-
-def main(argv: list[str] | None = None) -> int:
-    tc, a = config_from_args(argv)
-    t = time.time()
-    try:
-        if not a.resume:
-            check_fresh_run(tc.out, a.overwrite)
-        _, path = train(tc, resume=a.resume)
-    except TrainingDiverged as e:
-        print(f"training stopped: {e}", file=sys.stderr)
-        return 1
-    except ValueError as e:
-        print(f"zipdpl train: {e}", file=sys.stderr)
-        return 2
-    print(f"trained {tc.name()} for {tc.epochs} epochs in {time.time() - t:.0f} s; wrote {path}")
-    if a.release:
-        print(f"released {release_checkpoint(path, a.release)}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))

@@ -1,6 +1,6 @@
 """Feeding back the model's own joints (zipdpl/research/feedback.py): the forward is a closed loop
 of ``step`` with the joint inputs built here, gradients included; 0 is teacher forcing; training
-with ``TrainConfig.feedback`` uses it and resumes; the free-running error by a loop of steps."""
+with ``feedback_hooks`` uses it and resumes; the free-running error by a loop of steps."""
 
 import dataclasses
 
@@ -11,18 +11,23 @@ from tiny import T, tiny_checkpoint, tiny_config
 from tiny import model_inputs as inputs
 
 import zipdpl.research.feedback as feedback_mod
-from zipdpl.checkpoint import load_checkpoint, model_from_checkpoint, save_checkpoint
+from zipdpl.checkpoint import load_checkpoint, model_from_checkpoint
 from zipdpl.data import DemoDataset, find_demos, load_demo
 from zipdpl.model import VARIANTS, DeepPredictiveModel
-from zipdpl.research.feedback import forward_with_feedback, free_running_joint_error
+from zipdpl.research.feedback import (
+    feedback_hooks,
+    forward_with_feedback,
+    free_running_joint_error,
+)
 from zipdpl.train import train
 
 
 def small(variant):
-    """A small model of ``variant``; "C+step" / "D+step": with the recipe's step output."""
+    """A small model of ``variant`` with the paper's angle output; "C+step" / "D+step": with the
+    recipe's step output."""
     name, _, step = variant.partition("+")
     cfg = dataclasses.replace(VARIANTS[name], bins=50, hidden=16)
-    return dataclasses.replace(cfg, joint_output="step") if step else cfg
+    return dataclasses.replace(cfg, joint_output="step" if step else "angle")
 
 
 @pytest.mark.parametrize("variant", ["A", "C", "D", "C+step", "D+step"])
@@ -112,11 +117,13 @@ def test_free_running_joint_error_against_a_loop_of_steps(demos, tmp_path):
     np.testing.assert_allclose(err["model"], np.mean(errs, axis=(0, 1)), rtol=1e-3, atol=1e-6)
 
 
-def test_feedback_training_uses_the_fed_back_forward_and_resumes(demos, tmp_path, monkeypatch):
-    """TrainConfig.feedback=f runs the training batches through ``forward_with_feedback`` (the
-    validation stays teacher-forced: the model's own forward); it is a saved setting, so resuming
-    with another one is refused; a run saved before the setting existed resumes as if it had the
-    default (0: teacher forcing)."""
+def test_feedback_training_uses_the_fed_back_forward_and_resumes(
+    demos, tmp_path, monkeypatch, capsys
+):
+    """``feedback_hooks(f)`` runs the training batches through ``forward_with_feedback`` (the
+    validation stays teacher-forced: the model's own forward); f is a recorded setting, so resuming
+    with another one, or without the hooks, is refused; a run that records none (saved without
+    the hooks) was teacher-forced: it resumes with f = 0, not with f = 0.5."""
     seen = []
     real_fb, real_forward = feedback_mod.forward_with_feedback, DeepPredictiveModel.forward
 
@@ -130,22 +137,48 @@ def test_feedback_training_uses_the_fed_back_forward_and_resumes(demos, tmp_path
 
     monkeypatch.setattr(feedback_mod, "forward_with_feedback", spy_fb)
     monkeypatch.setattr(DeepPredictiveModel, "forward", spy_forward)
-    tiny_checkpoint(demos, tmp_path / "fb", epochs=1, feedback=0.5, val_demos=1, val_every=1)
+    kw = dict(val_demos=1, val_every=1)
+    fb = tiny_checkpoint(demos, tmp_path / "fb", epochs=1, hooks=feedback_hooks(0.5), **kw)
     monkeypatch.undo()
     assert set(seen) == {("fed back", "train", 0.5), ("forward", "val")}
+    assert load_checkpoint(fb)["train_config"]["feedback"] == 0.5
+    for hooks in (None, feedback_hooks(0.25)):
+        with pytest.raises(ValueError, match="changed settings .*feedback"):
+            train(
+                tiny_config(demos, tmp_path / "fb", epochs=2, **kw),
+                resume=True,
+                progress_bar=False,
+                hooks=hooks,
+            )
+    _, path = train(
+        tiny_config(demos, tmp_path / "fb", epochs=2, **kw),
+        resume=True,
+        progress_bar=False,
+        hooks=feedback_hooks(0.5),
+    )
+    assert load_checkpoint(path)["epoch"] == 2
+    with pytest.raises(ValueError, match="feedback: expected a number in"):
+        feedback_hooks(2.0)
+    from zipdpl.research.feedback import main
+
+    argv = ["--feedback", "2", "--data", str(demos), "--out", str(tmp_path / "cli")]
+    assert main(argv) == 2 and "feedback: expected a number in" in capsys.readouterr().err
+    assert not (tmp_path / "cli").exists()
+
+    # A run without the hooks records no "feedback" (as a run saved before the study existed).
+    old = tiny_checkpoint(demos, tmp_path / "old", epochs=1)
+    assert "feedback" not in load_checkpoint(old)["train_config"]
     with pytest.raises(ValueError, match="changed settings .*feedback"):
         train(
-            tiny_config(demos, tmp_path / "fb", epochs=2, val_demos=1, val_every=1),
+            tiny_config(demos, tmp_path / "old", epochs=2),
             resume=True,
             progress_bar=False,
+            hooks=feedback_hooks(0.5),
         )
-    with pytest.raises(ValueError, match="feedback: expected a number in"):
-        train(tiny_config(demos, tmp_path / "bad", feedback=2.0), progress_bar=False)
-
-    # An older run: its saved settings lack "feedback".
-    old = tiny_checkpoint(demos, tmp_path / "old", epochs=1)
-    ckpt = load_checkpoint(old)
-    del ckpt["train_config"]["feedback"]
-    save_checkpoint(old, ckpt)
-    _, path = train(tiny_config(demos, tmp_path / "old", epochs=2), resume=True, progress_bar=False)
+    _, path = train(
+        tiny_config(demos, tmp_path / "old", epochs=2),
+        resume=True,
+        progress_bar=False,
+        hooks=feedback_hooks(0.0),
+    )
     assert load_checkpoint(path)["epoch"] == 2

@@ -9,10 +9,10 @@ the binomial one, ``se = sqrt(rate * (1 - rate) / trials)``, with ``rate`` a fra
 The check computes it itself (written out here) for counts that catch the usual slips: a percent
 instead of a fraction, ``trials - 1`` in the denominator, a missing square root.
 
-``check_variant(my_variant, row=None)``: ``my_variant`` a ``ModelConfig``, or a function of no
+``check_variant(my_variant, result=None)``: ``my_variant`` a ``ModelConfig``, or a function of no
 arguments that returns one, that is not one of the paper's five models A-E (a real variant), and,
-when ``row`` is given, the row that ``zipdpl.experiment.experiment`` returned for it (its name and
-rates in order).
+when ``result`` is given, what ``zipdpl.experiment.experiment`` returned for it: its name, its
+rows' rates in order, and model D's rows beside them with a verdict of ``zipdpl.compare``.
 """
 
 import math
@@ -52,9 +52,14 @@ def check_standard_error(fn) -> bool:
     return run_check("a success rate and its standard error", fn, _check_standard_error)
 
 
-def _check_variant(cfg, row):
-    from zipdpl.experiment import variant_name
-    from zipdpl.model import VARIANTS, ModelConfig
+def _check_rates(row, what):
+    for k, v in row["success"].items():
+        if not 0 <= v <= 1:
+            raise CheckFailed(f"{what}: the success rate for {k!r} is {v}, not in [0, 1]")
+
+
+def _check_variant(cfg, result):
+    from zipdpl.model import VARIANTS, ModelConfig, model_name
 
     if callable(cfg) and not isinstance(cfg, ModelConfig):
         cfg = cfg()  # the learner's function (a stub raises NotImplementedError: "not done yet")
@@ -63,19 +68,30 @@ def _check_variant(cfg, row):
     same = [name for name, v in VARIANTS.items() if v == cfg]
     if same:
         raise CheckFailed(f"this is model {same[0]} itself: change at least one field")
-    if row is not None:
-        if row.get("name") != variant_name(cfg):
-            raise CheckFailed(
-                f"the row is for {row.get('name')!r}, not for your variant {variant_name(cfg)!r}"
-            )
-        for k, v in row["success"].items():
-            if not 0 <= v <= 1:
-                raise CheckFailed(f"the row's success rate for {k!r} is {v}, not in [0, 1]")
+    if result is None:
+        return
+    if result.get("name") != model_name(cfg):
+        raise CheckFailed(
+            f"the result is for {result.get('name')!r}, not for your variant {model_name(cfg)!r}"
+        )
+    rows, baseline = result.get("rows") or [], result.get("baseline") or []
+    if not rows or not baseline:
+        raise CheckFailed("expected experiment(cfg)'s result: your variant's rows and D's beside")
+    for r in rows:
+        if r.get("name") != model_name(cfg):
+            raise CheckFailed(f"a row is for {r.get('name')!r}, not for {model_name(cfg)!r}")
+        _check_rates(r, f"seed {r.get('seed')}")
+    for r in baseline:
+        if r.get("name") != "D":
+            raise CheckFailed(f"the baseline is {r.get('name')!r}, not model D")
+        _check_rates(r, f"D, seed {r.get('seed')}")
+    if not result.get("verdict"):
+        raise CheckFailed("the result holds no verdict (zipdpl.compare)")
 
 
-def check_variant(cfg, row=None) -> bool:
-    """``cfg``: your ``ModelConfig`` (or a function returning it); ``row``: what
+def check_variant(cfg, result=None) -> bool:
+    """``cfg``: your ``ModelConfig`` (or a function returning it); ``result``: what
     ``experiment(cfg)`` returned (optional)."""
     return run_check(
-        "a variant of your own, placed in the table", cfg, lambda c: _check_variant(c, row)
+        "a variant of your own, beside model D", cfg, lambda c: _check_variant(c, result)
     )

@@ -6,8 +6,9 @@ measured the task itself (how precise a controller must be), and changed nothing
 they were run and on which seeds, are in docs/research-log.md; the code stays so that every one of
 those figures can be made again. A learner can skip this folder: the paper's method is complete
 without it, and nothing in the core (the model, its training, the policy, the evaluation, the
-simulator) imports from here, except two options that are off by default and reach in only when set,
-so that the logged runs can be made again: ``evaluate --smoothing`` and ``train --feedback``.
+simulator) imports from here (tests/test_checkpoint.py checks it). A study plugs into the core's
+hooks instead (``train(..., hooks=...)``, ``evaluate(..., policy_wrapper=...)``) and has its own
+command, so that every logged run can be made again.
 
 - ``blend``: the scripted expert corrects a trained policy on its own states, a DAgger round
   (``python -m zipdpl blend``);
@@ -15,7 +16,12 @@ so that the logged runs can be made again: ``evaluate --smoothing`` and ``train 
 - ``noise``: how precise the commands must be, the expert with noisy arm targets
   (``python -m zipdpl noise``), and ``NoisyCommands``, which ``dart`` uses too;
 - ``smoothing``: ``SmoothedPolicy``, a low-pass of the arm's steps around a ``Policy``
-  (``python -m zipdpl evaluate --smoothing BETA``);
+  (``python -m zipdpl smoothing --checkpoint CKPT --beta BETA``: evaluate's trials, each worker's
+  policy wrapped);
 - ``feedback``: training on the model's own joint predictions, and the free-running joint error
-  (``python -m zipdpl train --feedback F``).
+  (``python -m zipdpl feedback --feedback F`` and any flag of ``train``);
+- ``burn_in``: each training window starts from the LSTM state of a trial at that tick
+  (``python -m zipdpl burn-in``, with ``train``'s flags);
+- ``cosine_lr``: Adam's learning rate falling on a cosine over the run
+  (``python -m zipdpl cosine-lr``, with ``train``'s flags).
 """

@@ -12,19 +12,23 @@ where prediction_t is its own prediction for t, made at t - 1; the gradient flow
 F = 0 is teacher forcing. The images and tactility stay the data's. The CNNs still run over all
 frames at once; only the LSTM steps through time in Python (the cost: docs/training.md).
 
-    python -m zipdpl train --variant D --data data/demos --epochs 300 --seed 0 --val 0 \\
-        --feedback 0.5
+    python -m zipdpl feedback --feedback 0.5 --variant D --data data/demos --epochs 300 --seed 0 \\
+        --val 0                                          # any flag of python -m zipdpl train
 
-``TrainConfig.feedback`` (zipdpl/train.py) calls ``forward_with_feedback`` here; validation stays
-teacher-forced. ``free_running_joint_error`` measures how far the joints drift when they run free
+``feedback_hooks(F)`` plugs ``forward_with_feedback`` into ``zipdpl.train.train`` as its forward
+hook (``train(tc, hooks=feedback_hooks(0.5))``); validation stays teacher-forced.
+``free_running_joint_error`` measures how far the joints drift when they run free
 (F = 1), between the teacher-forced error and a closed-loop trial.
 """
+
+import sys
 
 import torch
 
 from zipdpl.checks import check_number
 from zipdpl.data import DemoDataset
 from zipdpl.model import DeepPredictiveModel, ModelOutput
+from zipdpl.train import Hooks
 
 
 def check_feedback(feedback):
@@ -38,14 +42,14 @@ def forward_with_feedback(
     """``model(image, tactile, joints, state)`` over whole sequences (B, T, ...), with the joint
     input from t = 1 on mixed with the model's own prediction (module docstring); the same
     outputs as ``forward``. ``feedback=0`` is ``forward`` itself."""
-    b, t = model._check_inputs(image, tactile, joints, sequence=True)
     check_feedback(feedback)
     if feedback == 0:  # teacher forcing (the paper): the LSTM over all T at once
         return model(image, tactile, joints, state)
-    x, points, features = model._encode(image, tactile, joints, b, t)  # x: (B, T, n_in)
+    model.check_inputs(image, tactile, joints, sequence=True)
+    x, points, features = model.encode(image, tactile, joints)  # x: (B, T, n_in)
     m0, m = 2 * model.cfg.num_points, model.cfg.joints  # the joints sit at x[..., m0 : m0 + m]
-    hs, outs, inputs, prediction = [], [], [], None
-    for i in range(t):
+    hs, inputs, prediction = [], [], None
+    for i in range(x.shape[1]):
         xi, ji = x[:, i : i + 1], joints[:, i : i + 1]  # (B, 1, n_in), (B, 1, M)
         if i > 0:  # the method: (1 - F) x the data + F x the prediction made at i - 1
             ji = (1 - feedback) * ji + feedback * prediction  # (B, 1, M)
@@ -53,13 +57,40 @@ def forward_with_feedback(
         hi, state = model.lstm(xi, state)  # (B, 1, hidden)
         hs.append(hi)
         inputs.append(ji)
-        outs.append(model._joint_head(hi))  # (B, 1, M), (B, 1, M, J) or None
-        prediction = model.joints_from_code(outs[-1][0], ji)  # (B, 1, M): the joints for i + 1
+        code, _ = model.joint_code(hi)  # (B, 1, M)
+        prediction = model.joints_from_code(code, ji)  # (B, 1, M): the joints for i + 1
     h = torch.cat(hs, dim=1)  # (B, T, hidden)
-    logits = None if outs[0][1] is None else torch.cat([o[1] for o in outs], dim=1)  # (B,T,M,J)
-    joint_out = (torch.cat([o[0] for o in outs], dim=1), logits)  # (B, T, M), ...
     fed = torch.cat(inputs, dim=1)  # (B, T, M): the joint inputs the LSTM took (steps start there)
-    return model._decode(h, state, points, features, b, t, joints=fed, joint_out=joint_out)
+    return model.decode(h, state, points, features, fed)
+
+
+def feedback_hooks(feedback: float) -> Hooks:
+    """``zipdpl.train.Hooks`` that train with feedback ``feedback`` (module docstring)."""
+    check_feedback(feedback)
+
+    def forward(model, batch):
+        x = batch.inputs
+        tactile = x["tactile"] if model.cfg.use_tactile else None
+        return forward_with_feedback(model, x["image"], tactile, x["joints"], feedback)
+
+    return Hooks(forward=forward, settings={"feedback": float(feedback)})
+
+
+def main(argv=None) -> int:
+    """``python -m zipdpl feedback --feedback F`` and any flag of ``python -m zipdpl train``."""
+    import argparse
+
+    from zipdpl import train_cli
+
+    own = argparse.ArgumentParser(add_help=False)
+    own.add_argument("--feedback", type=float, required=True)
+    a, rest = own.parse_known_args(argv)
+    try:
+        hooks = feedback_hooks(a.feedback)
+    except ValueError as e:
+        print(f"zipdpl feedback: {e}", file=sys.stderr)
+        return 2
+    return train_cli.main(rest, hooks=hooks)
 
 
 @torch.no_grad()

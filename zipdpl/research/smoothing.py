@@ -16,22 +16,31 @@ not slowed down; tick-to-tick jitter is damped. (Low-passing the targets themsel
 it: the model predicts one tick's motion from the measured pose, and a low-pass of such targets
 moves at 1 - beta of that speed.)
 
-    python -m zipdpl evaluate --checkpoint data/sample/checkpoints/D.pt --trials 30 --seed 2000 \\
-        --workers 2 --smoothing 0.8
+    python -m zipdpl smoothing --checkpoint data/sample/checkpoints/D.pt --beta 0.8 \\
+        --trials 30 --seed 2000 --workers 2 --json out/smoothing_0.8.json
 
     from zipdpl.policy import Policy
     from zipdpl.research.smoothing import SmoothedPolicy
     policy = SmoothedPolicy(Policy.from_checkpoint("data/sample/checkpoints/D.pt"), beta=0.8)
+
+The command is ``python -m zipdpl evaluate`` (its flags, its tables, its results) with each
+worker's policy wrapped: ``evaluate(..., policy_wrapper=functools.partial(SmoothedPolicy,
+beta=0.8))``, recorded in the results as ``"policy_wrapper": "SmoothedPolicy(beta=0.8)"``.
 """
+
+import argparse
+import functools
+import sys
 
 import numpy as np
 
 from zipdpl.checks import check_number
 
 
-def check_beta(beta):
-    """The smoothing factor must be a number in [0, 1) (0: no smoothing)."""
-    check_number("smoothing", beta, 0, 1, what="beta")
+def check_beta(beta, name: str = "beta"):
+    """The smoothing factor must be a number in [0, 1) (0: no smoothing); ``name``: the argument
+    named in the refusal."""
+    check_number(name, beta, 0, 1, what="the smoothing factor")
 
 
 class SmoothedPolicy:
@@ -69,3 +78,28 @@ class SmoothedPolicy:
         if getattr(self.policy, "keep_history", False) and history:
             history[-1]["action"] = action.copy()  # the history records what was sent
         return action
+
+
+def main(argv: list[str] | None = None) -> int:
+    from zipdpl.evaluate import add_trial_arguments, run_trials
+
+    p = argparse.ArgumentParser(
+        prog="python -m zipdpl smoothing",
+        description="Closed-loop trials of a checkpoint with its arm steps low-passed "
+        "(zipdpl/research/smoothing.py; the flags and tables of python -m zipdpl evaluate)",
+    )
+    p.add_argument("--checkpoint", required=True, help="a checkpoint.pt (run or released)")
+    p.add_argument("--beta", type=float, required=True, help="the smoothing factor, 0 to <1")
+    add_trial_arguments(p)
+    a = p.parse_args(argv)
+    try:
+        check_beta(a.beta, "--beta")
+    except ValueError as e:
+        print(f"zipdpl smoothing: {e}", file=sys.stderr)
+        return 2
+    wrapper = functools.partial(SmoothedPolicy, beta=a.beta)
+    return run_trials(a, a.checkpoint, "smoothing", policy_wrapper=wrapper)
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -19,6 +19,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from zipdpl.atomic import check_folder
+from zipdpl.checks import check_int, check_seed
 from zipdpl.data import save_demo
 from zipdpl.sim.bag_states import BAG_STATES
 from zipdpl.sim.env import EPISODE_TICKS, SCENE_VERSION, UnzipEnv
@@ -60,9 +62,18 @@ def demo_fields(r: dict) -> dict:
     }
 
 
-def collect(n: int, out: Path, seed: int = 0, max_tries: int = 3, progress_bar: bool = True):
-    """Record ``n`` successful demos into ``out``; returns the list of written paths."""
-    out = Path(out)
+MAX_TRIES = 3  # seeds tried in a row for one demo before the expert is declared broken
+
+
+def collect(
+    n: int, out: Path, seed: int = 0, max_tries: int = MAX_TRIES, progress_bar: bool = True
+):
+    """Record ``n`` successful demos into ``out``; returns the list of written paths. The
+    arguments are checked before the first episode (the seeds: up to ``n * max_tries`` of them)."""
+    check_int("n", n, 1, what="demos")
+    check_int("max_tries", max_tries, 1)
+    check_seed("seed", seed, n * max_tries)
+    out = check_folder("out", out)
     out.mkdir(parents=True, exist_ok=True)
     env = UnzipEnv()
     paths, next_seed = [], seed
@@ -90,8 +101,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=Path("data/demos"), help="output folder")
     p.add_argument("--seed", type=int, default=0, help="seed of the first demo")
     a = p.parse_args(argv)
-    if a.n < 1:
-        p.error("--n must be at least 1")
+    try:  # before the first episode, naming the flag
+        check_int("--n", a.n, 1, what="demos")
+        check_seed("--seed", a.seed, a.n * MAX_TRIES)
+        check_folder("--out", a.out)
+    except ValueError as e:
+        p.error(str(e))
     t = time.time()
     paths = collect(a.n, a.out, a.seed)
     print(f"wrote {len(paths)} demos to {a.out} in {time.time() - t:.0f} s")

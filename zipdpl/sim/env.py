@@ -81,7 +81,22 @@ class UnzipEnv(gym.Env):
     def __init__(
         self, image_size: int = 64, render_mode: str | None = None, xml_path: str | Path = SCENE_XML
     ):
+        """``image_size``: the wrist camera's images are image_size x image_size (the paper's
+        64; a model takes the size it was configured with, a positive multiple of 4)."""
+        whole = isinstance(image_size, int | np.integer) and not isinstance(image_size, bool)
+        if not whole or image_size < 1:
+            raise ValueError(
+                f"image_size: expected an integer >= 1 (pixels; the models take 64), got "
+                f"{image_size!r}"
+            )
+        image_size = int(image_size)
         self.model = mujoco.MjModel.from_xml_path(str(xml_path))
+        most = min(self.model.vis.global_.offwidth, self.model.vis.global_.offheight)
+        if image_size > most:
+            raise ValueError(
+                f"image_size: expected an integer of at most {most} (the scene's offscreen "
+                f"buffer, {xml_path}), got {image_size}"
+            )
         self.data = mujoco.MjData(self.model)
         self.render_mode = render_mode
         m = self.model

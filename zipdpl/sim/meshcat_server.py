@@ -9,7 +9,8 @@ all that is needed it starts none:
 
 - ``start_visualizer()``: a ``meshcat.Visualizer`` connected to meshcat's own server class run
   here (``python -m zipdpl.sim.meshcat_server``) with its web server bound to 127.0.0.1; the
-  live view of notebook 07 (``MeshcatViewer``);
+  live view of notebook 07 (``MeshcatViewer``); the server ends with the process that started it,
+  even one killed with no chance to stop it;
 - ``static_visualizer()``: a ``meshcat.Visualizer`` whose window keeps the scene in this process,
   as meshcat's server keeps it, and writes it as one self-contained HTML page
   (``vis.static_html()``): ``HtmlRecorder``, ``record_html``, ``make demo``.
@@ -36,11 +37,16 @@ VIEWER_JS = Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js"
 # ---- the live server, on 127.0.0.1 only ---------------------------------------------------------
 
 
-def serve():
+def serve(parent_pid: int | None = None):
     """Run meshcat's server (ZeroMQ and web) with both sockets on ``HOST``; prints its two
     addresses as meshcat's server does (``zmq_url=...``, ``web_url=...``), then serves until
-    killed."""
+    killed or until process ``parent_pid`` (default: its parent) is gone: a killed notebook or
+    script leaves no server listening (zipdpl/lifeline.py)."""
     from meshcat.servers.zmqserver import ZMQWebSocketBridge
+
+    from zipdpl.lifeline import end_with_parent
+
+    end_with_parent(parent_pid)
 
     class LocalBridge(ZMQWebSocketBridge):
         def make_app(self):
@@ -65,11 +71,12 @@ def serve():
 
 def start_visualizer() -> meshcat.Visualizer:
     """Start ``serve()`` as a subprocess and return a ``meshcat.Visualizer`` connected to it
-    (``vis.window.server_proc`` is the process; ``vis.url()`` the 127.0.0.1 address)."""
+    (``vis.window.server_proc`` is the process; ``vis.url()`` the 127.0.0.1 address). The server
+    ends with this process, however it ends (``stop_server`` stops it before)."""
     from meshcat.visualizer import ViewerWindow
 
     proc = subprocess.Popen(
-        [sys.executable, "-u", "-m", "zipdpl.sim.meshcat_server"],
+        [sys.executable, "-u", "-m", "zipdpl.sim.meshcat_server", str(os.getpid())],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         start_new_session=True,  # a notebook's interrupted cell does not take it down
@@ -168,5 +175,5 @@ def static_visualizer() -> meshcat.Visualizer:
     return meshcat.Visualizer(window=SceneWindow())
 
 
-if __name__ == "__main__":
-    serve()
+if __name__ == "__main__":  # python -m zipdpl.sim.meshcat_server [PARENT_PID]
+    serve(int(sys.argv[1]) if len(sys.argv) > 1 else None)

@@ -1,0 +1,41 @@
+"""A cosine learning rate: Adam's lr falling from ``lr`` to near 0 over the run.
+
+Not in the paper (it trains at Adam's constant rate), measured and not adopted
+(docs/research-log.md, "a cosine lr"). The rate in epoch e of E is
+
+    lr_e = lr x (1 + cos(pi x e / E)) / 2                (Loshchilov and Hutter, SGDR, 2017)
+
+set at the start of each epoch (epochs, not batches, are counted), so that the final weights are
+not the last of a noisy walk. A resumed run with other ``epochs`` stretches the curve from where
+it is.
+
+    python -m zipdpl cosine-lr --variant D --data data/demos --seed 0 --out out/train/D_cosine
+                                                    # any flag of python -m zipdpl train
+
+    train(tc, hooks=COSINE)                         # zipdpl.train.train
+"""
+
+import math
+import sys
+
+from zipdpl.train import Hooks, TrainConfig
+
+
+def cosine_lr(tc: TrainConfig, epoch: int) -> float:
+    """Adam's learning rate in ``epoch`` (module docstring)."""
+    return tc.lr * 0.5 * (1.0 + math.cos(math.pi * epoch / tc.epochs))
+
+
+COSINE = Hooks(lr=cosine_lr, settings={"lr_schedule": "cosine"})
+"""``zipdpl.train.Hooks`` with the cosine learning rate."""
+
+
+def main(argv=None) -> int:
+    """``python -m zipdpl cosine-lr`` and any flag of ``python -m zipdpl train``."""
+    from zipdpl import train_cli
+
+    return train_cli.main(argv, hooks=COSINE)
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,56 @@
+"""A run folder's lock: one training writes a run folder at a time. Plumbing, not the method.
+
+    with run_lock("out/train/D"):
+        train(...)
+
+Two trainings into one folder would interleave their log rows and leave one run's checkpoint
+under the other's log. The lock is an exclusive ``flock`` on the folder itself (Linux and macOS):
+the operating system drops it when the process ends, however it ends, so a killed run never
+leaves a stale lock. The same process may take it again inside (``train`` takes it, and so does
+the ``train`` command around its check of the folder).
+"""
+
+import fcntl
+import os
+from contextlib import contextmanager
+from pathlib import Path
+
+_held: dict[str, list] = {}  # folder -> [fd, depth]: the locks this process holds
+
+
+class RunFolderBusy(ValueError):
+    """Another process is training into the folder."""
+
+
+@contextmanager
+def run_lock(folder):
+    """Hold the lock of run folder ``folder`` (made if missing) while the block runs, or raise
+    ``RunFolderBusy`` at once if another process holds it."""
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise ValueError(f"--out {folder} is a file; expected a run folder")
+    folder.mkdir(parents=True, exist_ok=True)
+    key = os.path.realpath(folder)
+    if key in _held:  # this process holds it already
+        _held[key][1] += 1
+        try:
+            yield
+        finally:
+            _held[key][1] -= 1
+        return
+    fd = os.open(key, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise RunFolderBusy(
+            f"--out {folder}: another training is writing this run folder now; wait for it to "
+            "end, or choose another --out"
+        ) from None
+    _held[key] = [fd, 1]
+    try:
+        yield
+    finally:
+        del _held[key]
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        os.close(fd)
