@@ -77,7 +77,7 @@ def time_epoch(variant="D", sequences=36, steps=200, batch=18, stepwise=False, s
     model = DeepPredictiveModel(cfg)
     opt = torch.optim.Adam(model.parameters(), lr=tc.lr, betas=tc.betas)
     g = torch.Generator().manual_seed(seed)
-    window = tc.window or steps
+    window = min(tc.window or steps, steps)  # the recipe's windows (whole sequences if shorter)
     windows = sequences * max(1, steps // window)  # the windows the recipe cuts in an epoch
     batches = []
     for i in range(0, windows, batch):
@@ -136,7 +136,7 @@ def bench_model(variant="D", repeats=3, sequences=36, steps=200, batch=18) -> di
         "machine": f"{platform.machine()}, {torch.get_num_threads()} threads",
         "torch": torch.__version__,
         "variant": variant,
-        "sizes": f"{sequences} sequences x {steps} steps, batch {batch}",
+        "sizes": f"{sequences} sequences x {steps} steps in the recipe's windows, batch {batch}",
         "epoch_s": epoch,
         "epoch_stepwise_s": epoch_stepwise,
         "stepwise_over_forward": epoch_stepwise / epoch,
@@ -259,7 +259,7 @@ def print_policy_report(r: dict) -> None:
 
 def print_model_report(r: dict) -> None:
     print(f"zipdpl bench model  ({r['machine']}, torch {r['torch']})")
-    print(f"  variant {r['variant']}, {r['sizes']}, forward + backward + Adam")
+    print(f"  variant {r['variant']}, {r['sizes']}, the recipe's update (zipdpl.train.update)")
     print(f"  training epoch, sequence forward : {r['epoch_s']:7.2f} s   (target <= 5 s)")
     print(f"  training epoch, step by step     : {r['epoch_stepwise_s']:7.2f} s")
     print(f"  step-by-step / forward           : {r['stepwise_over_forward']:7.2f} x (target >= 3)")

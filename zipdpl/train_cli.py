@@ -70,12 +70,13 @@ FULL_MODEL = {"joint_output": "angle"}
 FAST_EPOCHS = 2  # epochs in the fast mode (ZIPDPL_FAST=1) unless --epochs is typed
 
 
-def parser() -> argparse.ArgumentParser:
+def parser(prog: str = "python -m zipdpl train", description: str | None = None):
     """The ``train`` command's flags: one per ``TrainConfig`` field (zipdpl/cli.py), plus --full,
-    --set, --resume, --overwrite and --release."""
+    --set, --resume, --overwrite and --release. A study's command (zipdpl/research/) names itself
+    with ``prog`` and ``description`` and adds its own flags."""
     from zipdpl.cli import add_config_flags
 
-    p = argparse.ArgumentParser(prog="python -m zipdpl train", description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(prog=prog, description=description or __doc__.split("\n")[0])
     add_config_flags(
         p,
         TrainConfig,
@@ -181,13 +182,17 @@ def check_fresh_run(out, overwrite: bool = False):
     )
 
 
-def main(argv: list[str] | None = None, hooks: Hooks | None = None, p=None) -> int:
-    """``python -m zipdpl train ARGV``; a study passes its ``hooks`` (and its own parser ``p``,
-    made by ``parser()`` with its flags added)."""
+def main(argv: list[str] | None = None, hooks: Hooks | None = None, p=None, make_hooks=None):
+    """``python -m zipdpl train ARGV``; returns the exit code. A study's command passes its
+    ``hooks``, or ``make_hooks(tc, args)`` that builds them from the parsed flags, and its own
+    parser ``p`` (``parser(prog=...)`` with its flags added)."""
     tc, a = config_from_args(argv, p)
+    command = (p.prog if p is not None else "python -m zipdpl train").replace("python -m ", "")
     out, t = Path(tc.out), time.time()
     ckpt_path = out / RUN_CHECKPOINT
     try:
+        if make_hooks is not None:
+            hooks = make_hooks(tc, a)
         if a.release:
             check_release(a.release, ckpt_path)
         with run_lock(out):  # held from the folder's check to the run's end (zipdpl/runlock.py)
@@ -213,10 +218,10 @@ def main(argv: list[str] | None = None, hooks: Hooks | None = None, p=None) -> i
               file=sys.stderr)  # fmt: skip
         return 130
     except OSError as e:  # a full disk, a folder that went away: the last checkpoint is kept
-        print(f"zipdpl train: {e}; {_kept(ckpt_path)}", file=sys.stderr)
+        print(f"{command}: {e}; {_kept(ckpt_path)}", file=sys.stderr)
         return 1
     except ValueError as e:
-        print(f"zipdpl train: {e}", file=sys.stderr)
+        print(f"{command}: {e}", file=sys.stderr)
         return 2
     print(f"trained {tc.name()} for {tc.epochs} epochs in {time.time() - t:.0f} s; wrote {path}")
     return _release(a, path)

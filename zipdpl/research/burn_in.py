@@ -14,8 +14,6 @@ from the state it reached. "Burn-in" as in recurrent replay (Kapturowski et al.,
     train(tc, hooks=burn_in_hooks(tc))              # zipdpl.train.train
 """
 
-import sys
-
 import torch
 
 from zipdpl.data import DemoDataset, add_noise
@@ -66,10 +64,5 @@ def main(argv=None) -> int:
     """``python -m zipdpl burn-in`` and any flag of ``python -m zipdpl train``."""
     from zipdpl import train_cli
 
-    tc, _ = train_cli.config_from_args(argv)
-    try:
-        hooks = burn_in_hooks(tc)
-    except ValueError as e:
-        print(f"zipdpl burn-in: {e}", file=sys.stderr)
-        return 2
-    return train_cli.main(argv, hooks=hooks)
+    p = train_cli.parser("python -m zipdpl burn-in", __doc__.split("\n")[0])
+    return train_cli.main(argv, p=p, make_hooks=lambda tc, a: burn_in_hooks(tc))

@@ -34,7 +34,8 @@ def main(argv=None) -> int:
     """``python -m zipdpl cosine-lr`` and any flag of ``python -m zipdpl train``."""
     from zipdpl import train_cli
 
-    return train_cli.main(argv, hooks=COSINE)
+    p = train_cli.parser("python -m zipdpl cosine-lr", __doc__.split("\n")[0])
+    return train_cli.main(argv, hooks=COSINE, p=p)
 
 
 if __name__ == "__main__":

@@ -21,8 +21,6 @@ hook (``train(tc, hooks=feedback_hooks(0.5))``); validation stays teacher-forced
 (F = 1), between the teacher-forced error and a closed-loop trial.
 """
 
-import sys
-
 import torch
 
 from zipdpl.checks import check_number
@@ -78,19 +76,19 @@ def feedback_hooks(feedback: float) -> Hooks:
 
 def main(argv=None) -> int:
     """``python -m zipdpl feedback --feedback F`` and any flag of ``python -m zipdpl train``."""
-    import argparse
-
     from zipdpl import train_cli
 
-    own = argparse.ArgumentParser(add_help=False)
-    own.add_argument("--feedback", type=float, required=True)
-    a, rest = own.parse_known_args(argv)
-    try:
-        hooks = feedback_hooks(a.feedback)
-    except ValueError as e:
-        print(f"zipdpl feedback: {e}", file=sys.stderr)
-        return 2
-    return train_cli.main(rest, hooks=hooks)
+    p = train_cli.parser(
+        "python -m zipdpl feedback", "Train with feedback: " + __doc__.split("\n")[0]
+    )
+    p.add_argument(
+        "--feedback",
+        type=float,
+        required=True,
+        metavar="F",
+        help="share of the model's own joint prediction in its joint input, 0 to 1",
+    )
+    return train_cli.main(argv, p=p, make_hooks=lambda tc, a: feedback_hooks(a.feedback))
 
 
 @torch.no_grad()
