@@ -70,13 +70,18 @@ def check_writable(name: str, path) -> Path:
     path = Path(path)
     if path.is_dir():
         raise ValueError(f"{name}: {path} is a folder; expected a file name, e.g. {path}/out.json")
-    folder = path.parent
-    while not folder.exists():  # the nearest folder that exists ("/" always does)
-        folder = folder.parent
+    folder = _nearest_existing(path.parent)
     if not folder.is_dir():
         raise ValueError(f"{name}: cannot write {path}: {folder} is a file, not a folder")
     if not os.access(folder, os.W_OK | os.X_OK):
         raise ValueError(f"{name}: cannot write {path}: no permission to write in {folder}")
+    return path
+
+
+def _nearest_existing(path: Path) -> Path:
+    """``path`` or the nearest of its parents that exists ("/" always does)."""
+    while not path.exists():
+        path = path.parent
     return path
 
 
@@ -87,9 +92,7 @@ def check_folder(name: str, path) -> Path:
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise ValueError(f"{name}: {path} is a file; expected a folder (or a new folder's name)")
-    folder = path
-    while not folder.exists():  # the nearest folder that exists ("/" always does)
-        folder = folder.parent
+    folder = _nearest_existing(path)
     if not folder.is_dir():
         raise ValueError(f"{name}: cannot make the folder {path}: {folder} is a file")
     if not os.access(folder, os.W_OK | os.X_OK):
