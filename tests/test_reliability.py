@@ -713,12 +713,16 @@ def test_reproduce_names_a_row_file_that_is_not_a_row(tmp_path, monkeypatch):
 def test_evaluate_keeps_its_results_when_the_json_cannot_be_written(tmp_path, monkeypatch, capsys):
     import errno
 
-    def full(res, f):
-        raise OSError(errno.ENOSPC, "No space left on device")
+    real = evaluate_mod._write_json
+    out = tmp_path / "res.json"
+
+    def full(res, f):  # the disk that holds --json is full; the fallback folder's is not
+        if Path(f.name).parent == out.parent:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real(res, f)
 
     monkeypatch.setattr(evaluate_mod, "_write_json", full)
     monkeypatch.setattr(evaluate_mod, "FALLBACK_DIR", tmp_path / "fallback", raising=False)
-    out = tmp_path / "res.json"
     argv = ["--stand-still", "--trials", "1", "--states", "i", "--max-ticks", "1"]
     assert evaluate_mod.main([*argv, "--json", str(out)]) == 1
     err = capsys.readouterr().err

@@ -375,15 +375,6 @@ def format_table(res: dict) -> str:
     return "\n".join(t1 + [""] + t2 + [""] + t3 + ["", foot])
 
 
-def write_results(res: dict, json_path=None, csv_path=None):
-    """Write the results as JSON (everything) and CSV (one row per trial), atomically."""
-    for path, writer in ((json_path, _write_json), (csv_path, _write_csv)):
-        if path is None:
-            continue
-        with atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
-            writer(res, f)
-
-
 def _write_json(res, f):
     json.dump(res, f, indent=1)
 
@@ -403,7 +394,7 @@ def keep_results(res: dict):
     try:
         folder.mkdir(parents=True, exist_ok=True)
         with atomic_path(path) as tmp, open(tmp, "w") as f:
-            json.dump(res, f, indent=1)
+            _write_json(res, f)
     except OSError:
         return None
     return path

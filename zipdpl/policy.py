@@ -150,12 +150,7 @@ class Policy:
         tactile = None
         if self.model.cfg.use_tactile:
             tactile = b.scale_tactile(obs["tactile"], clip=True)[None]  # (1, 6, 4, 4)
-        try:
-            out = self.model.step(image, tactile, joints, self.state)
-        except ValueError as e:
-            if "NaN or inf" not in str(e):
-                raise
-            raise ValueError(_not_finite(self.source, self.model, f"on tick {self.tick}")) from e
+        out = self.model.step(image, tactile, joints, self.state)
         self.state = out.state
         target = b.unscale_joints(out.joints[0]) + self.command_offset  # (8,) rad, m
         action = target.numpy().astype(np.float32)
@@ -199,12 +194,10 @@ def check_finite_outputs(model: DeepPredictiveModel, source="checkpoint"):
     s = cfg.image_size
     image, joints = torch.full((1, 3, s, s), 0.5), torch.full((1, cfg.joints), 0.5)
     tactile = torch.full((1, 6, 4, 4), 0.5) if cfg.use_tactile else None
-    try:
+    try:  # inputs made here, of the right shape and finite: a refusal inside is the weights'
         out = model.eval().step(image, tactile, joints)
-    except ValueError as e:
-        if "NaN or inf" not in str(e):
-            raise
-        raise ValueError(_not_finite(source, model, "a mid-range observation")) from None
+    except ValueError as e:  # e.g. the soft argmax's features: NaN
+        raise ValueError(_not_finite(source, model, f"a mid-range observation: {e}")) from None
     tensors = [v for v in vars(out).values() if isinstance(v, torch.Tensor)]
     if not all(bool(torch.isfinite(v).all()) for v in tensors):
         raise ValueError(_not_finite(source, model, "a mid-range observation"))

@@ -232,7 +232,7 @@ def train(
     ``TrainingDiverged`` if a loss term turns NaN or inf.
     """
     hooks = Hooks() if hooks is None else hooks
-    _check_config(tc)
+    check_config(tc)
     out = Path(tc.out)
     with run_lock(out):  # one training writes a run folder at a time (zipdpl/runlock.py)
         _check_writable(out)
@@ -333,7 +333,8 @@ def pick_device(name: str) -> torch.device:
     return torch.device(name)
 
 
-def _check_config(tc: TrainConfig):
+def check_config(tc: TrainConfig):
+    """Refuse a ``TrainConfig`` that cannot run, naming the field (before any work)."""
     for name in ("epochs", "batch_size", "checkpoint_every", "val_every"):
         check_int(name, getattr(tc, name))
     check_int("seed", tc.seed, 0)

@@ -35,7 +35,7 @@ from zipdpl.train import (
     Hooks,
     TrainConfig,
     TrainingDiverged,
-    _check_config,
+    check_config,
     train,
 )
 
@@ -135,7 +135,7 @@ def config_from_args(argv, p: argparse.ArgumentParser | None = None):
     fields.setdefault("out", f"out/train/{fields.get('variant', TrainConfig.variant)}")
     try:
         tc = TrainConfig(overrides=overrides, **fields)
-        _check_config(tc)
+        check_config(tc)
     except (TypeError, ValueError) as e:
         p.error(_as_flag(str(e), overrides))
     return tc, a
