@@ -27,16 +27,16 @@ def test_bench_times_the_trainers_own_update_in_the_recipes_windows(monkeypatch)
 
     seen, real = [], zipdpl.train.update
 
-    def spy(model, opt, batch, alpha, joints_weight=1.0, forward=None):
-        seen.append((model.cfg, tuple(batch.inputs["image"].shape[:2]), joints_weight, forward))
-        return real(model, opt, batch, alpha, joints_weight, forward)
+    def spy(model, opt, batch, alpha, weights=None, forward=None):
+        seen.append((model.cfg, tuple(batch.inputs["image"].shape[:2]), weights, forward))
+        return real(model, opt, batch, alpha, weights, forward)
 
     monkeypatch.setattr(zipdpl.train, "update", spy)
     tc = zipdpl.train.TrainConfig()
     time_epoch("D", sequences=3, steps=2 * tc.window, batch=4)
     # 3 sequences of 2 windows each: 6 windows, in batches of 4 and 2
     assert [s[1] for s in seen] == [(4, tc.window), (2, tc.window)]
-    assert all(s[0] == tc.model_config() and s[2] == tc.joints_weight() for s in seen)
+    assert all(s[0] == tc.model_config() and s[2] == tc.loss_weights() for s in seen)
     assert all(s[3] is None for s in seen)  # the trainer's default forward: teacher forcing
     seen.clear()
     time_epoch("D", sequences=1, steps=12, batch=2, stepwise=True)  # shorter than a window
@@ -64,3 +64,48 @@ def test_research_commands_dispatch(command, capsys):
     with pytest.raises(SystemExit) as e:
         main([command, "--help"])
     assert e.value.code == 0 and f"usage: python -m zipdpl {command}" in capsys.readouterr().out
+
+
+def test_bench_train_times_the_trainers_update_on_each_path(demos, monkeypatch):
+    """``bench train`` runs every path through ``zipdpl.train.update`` with that path's parts
+    (``update_parts``: bfloat16 autocast in the forward), interleaved, and divides: the speedup
+    is the baseline's median over the path's, GFLOP/s the counted work over the median."""
+    import statistics
+
+    import zipdpl.train as train_mod
+    from zipdpl.bench_train import bench_train
+
+    seen, real = [], train_mod.update
+
+    def spy(model, opt, batch, alpha, weights=None, forward=None, loss=None):
+        seen.append(forward)
+        return real(model, opt, batch, alpha, weights, forward, loss)
+
+    monkeypatch.setattr(train_mod, "update", spy)
+    r = bench_train("B", repeats=3, paths=("float32", "bfloat16"), data=demos, batch_size=2,
+                    window=8, matmul_n=128)  # fmt: skip
+    # 2 warm-ups and 3 timed updates per path, one counted for the FLOPs
+    assert len(seen) == 2 * 5 + 1
+    assert seen[0] is train_mod.teacher_forcing and seen[2] is not train_mod.teacher_forcing
+    f32, bf16 = r["paths"]["float32"], r["paths"]["bfloat16"]
+    assert f32["speedup"] == 1.0 and f32["update_s"] == statistics.median(f32["times_s"])
+    assert bf16["speedup"] == pytest.approx(f32["update_s"] / bf16["update_s"], rel=1e-2)
+    assert f32["gflops"] == pytest.approx(r["update_gflop"] / f32["update_s"], rel=2e-2)
+    assert r["update_gflop"] > 0 and r["matmul_gflops"]["float32"] > 0
+    # the first update of each path: the same model, batch and noise, so nearly the same losses
+    for k, v in f32["first_terms"].items():
+        assert bf16["first_terms"][k] == pytest.approx(v, rel=5e-2), k
+    with pytest.raises(ValueError, match="paths: expected some of float32"):
+        bench_train(paths=("float16",), data=demos)
+
+
+def test_a_bfloat16_run_trains_and_refuses_other_precisions(demos, tmp_path):
+    from tiny import tiny_config
+
+    from zipdpl.train import train
+
+    _, path = train(tiny_config(demos, tmp_path, epochs=2, precision="bfloat16"),
+                    progress_bar=False)  # fmt: skip
+    assert path.exists()
+    with pytest.raises(ValueError, match="precision: expected 'float32' or 'bfloat16'"):
+        train(tiny_config(demos, tmp_path / "x", precision="float16"), progress_bar=False)

@@ -31,7 +31,13 @@ def test_errors_are_the_proposals_minus_the_experts_commands(env, ckpt):
     policy = Policy.from_checkpoint(ckpt, warmup_ticks=0)
     policy.reset()
     obs = [{k: rec[k][t] for k in ("image", "tactile", "joints")} for t in range(n)]
-    model = np.array([policy.act(o)[:7] for o in obs], np.float64)
+    model, predicted = [], []
+    for o in obs:
+        model.append(policy.act(o)[:7])
+        predicted.append(policy.output)
+    model = np.array(model, np.float64)
+    policy.act({k: rec[k][n] for k in ("image", "tactile", "joints")})  # the final frame's points
+    predicted.append(policy.output)
     previous = np.vstack([q[:1], q[: n - 1]])  # q_{t-1}, the first tick's own joints
     want = {
         "model": model - a,
@@ -41,6 +47,27 @@ def test_errors_are_the_proposals_minus_the_experts_commands(env, ckpt):
     for k in PREDICTORS:
         assert got[k].shape == (n, 7)
         np.testing.assert_allclose(got[k], want[k], atol=1e-9, err_msg=k)
+    # the predictions of tick t against the frames of t + 1 (the last, after the last command,
+    # too): grey levels, N per taxel and axis, pixels
+    pr = got["prediction"]
+    frames = np.array(rec["image"], np.float64)[: n + 1] / 255  # (n + 1, H, W, 3)
+    pred = np.array([o.image[0].permute(1, 2, 0).numpy() for o in predicted[:n]], np.float64)
+    assert len(frames) == n + 1 and int(pr["pairs"][0]) == n
+    assert float(pr["image"]["model"][0]) == pytest.approx(
+        255 * np.abs(pred - frames[1:]).mean(), rel=1e-4
+    )
+    assert float(pr["image"]["copy"][0]) == pytest.approx(
+        255 * np.abs(frames[:-1] - frames[1:]).mean(), rel=1e-4
+    )
+    newtons = np.array(rec["tactile"], np.float64)[: n + 1]  # (n + 1, 2, 4, 4, 3) the readings
+    assert float(pr["tactile"]["copy"][0]) == pytest.approx(
+        np.abs(newtons[:-1] - newtons[1:]).mean(), rel=1e-3
+    )
+    enc = np.array([o.points[0].numpy() for o in predicted], np.float64)  # (n + 1, K, 2)
+    nxt = np.array([o.predicted_points[0].numpy() for o in predicted], np.float64)
+    assert float(pr["points"]["model"][0]) == pytest.approx(
+        64 * np.linalg.norm(nxt[:-1] - enc[1:], axis=-1).mean(), rel=1e-4
+    )
 
 
 def test_bias_and_spread_are_per_trial_mean_and_std():
@@ -69,8 +96,10 @@ def test_fit_reports_every_state_and_all(ckpt):
     res = fit(ckpt, seed=2000, trials=1, states=("i", "ii"))
     assert list(res["states"]) == ["i", "ii", "all"] and res["seeds"] == [2000, 2000]
     for block in res["states"].values():
-        assert set(block) == set(PREDICTORS)
+        assert set(block) == {*PREDICTORS, "prediction"}
         assert len(block["model"]["error"]["joints"]) == 7
+        assert set(block["prediction"]) == {"image", "tactile", "points"}
+        assert block["prediction"]["image"]["copy"] < block["prediction"]["image"]["mean"]
     # copying the joints errs by about one tick's motion: a few mrad, never zero
     assert 0.5 < res["states"]["all"]["stand_still"]["error"]["mean"] < 20
 
@@ -82,7 +111,9 @@ def test_the_command_prints_and_writes_and_refuses_demo_seeds(ckpt, tmp_path, ca
     text = capsys.readouterr().out
     assert "| (ii) | model |" in text and "| (ii) | stand still |" in text
     assert "pace of the model's steps along the expert's" in text and "(ii) " in text
-    assert json.loads(out.read_text())["states"]["ii"]["model"]["error"]["mean"] > 0
+    assert "| (ii) | image (grey levels) |" in text and "| all | points (px) |" in text
+    saved = json.loads(out.read_text())["states"]["ii"]
+    assert saved["model"]["error"]["mean"] > 0 and saved["prediction"]["tactile"]["copy"] >= 0
     with pytest.raises(SystemExit):
         main([*args, "--seed", "0"])  # the demos' seeds
     assert "overlap the checkpoint's demonstration seeds" in capsys.readouterr().err

@@ -341,6 +341,15 @@ def test_validation_epochs_log_the_fit_in_mrad(demos, tmp_path):
         1000 * np.mean(err["model"][:7]), abs=1e-3
     )
     assert rows[-1]["val_copy_mrad"] == pytest.approx(1000 * np.mean(err["copy"][:7]), abs=1e-3)
+    # the predictions' errors beside their baselines; copying the frame, from the files
+    b = val.batch(range(len(val)))
+    want = []
+    for i, n in enumerate(val.motion_ticks):
+        want.append(np.abs(np.diff(b["image"][i, :n].numpy(), axis=0)).mean() * 255)
+    pairs = np.array(val.motion_ticks) - 1
+    assert rows[-1]["val_image_copy_grey"] == pytest.approx(np.average(want, weights=pairs), 1e-4)
+    for k in ("image_grey", "image_mean_grey", "tactile_N", "tactile_copy_N", "points_px"):
+        assert rows[-1][f"val_{k}"] > 0, k
     # the labels are the commands (the default): copying errs by |q_t - action_t|, from the files
     # (both clipped to the training set's range, as the validation batches are)
     lo, hi = (np.asarray(bounds.joints_lo)[:7], np.asarray(bounds.joints_hi)[:7])

@@ -1,6 +1,9 @@
 """Benchmarks: ``python -m zipdpl bench`` (all of them), or one: ``bench model``, ``bench sim``,
 ``bench policy``, ``bench eval``. docs/performance.md keeps the figures and what bounds each.
 
+``bench train`` times the trainer's update on float32 beside its fast paths (bfloat16 autocast,
+``torch.compile``) against this CPU's matrix-product rates: zipdpl/bench_train.py.
+
 ``bench policy`` times one closed-loop tick of ``Policy.act`` (observation in, joint targets out:
 scaling, ``model.step``, SMT decode, scaling back) on real observations from the simulator, with
 the shipped checkpoint (or ``--checkpoint``); median and 95th percentile over 200 ticks, with
@@ -87,7 +90,7 @@ def time_epoch(variant="D", sequences=36, steps=200, batch=18, stepwise=False, s
         items = torch.zeros(n, dtype=torch.long)
         batches.append(Batch(data, data, items, items, None, g, (0.0, 0.0)))
     forward = _stepwise_hook if stepwise else None  # None: the trainer's teacher forcing
-    alpha, weight = tc.schedule()(0), tc.joints_weight()
+    alpha, weight = tc.schedule()(0), tc.loss_weights()
     t0 = time.perf_counter()
     for b in batches:
         update(model, opt, b, alpha, weight, forward)
@@ -277,7 +280,7 @@ def main(argv=None) -> int:
         "what",
         nargs="?",
         default="all",
-        choices=["all", "model", "sim", "policy", "eval"],
+        choices=["all", "model", "train", "sim", "policy", "eval"],
         help="what to benchmark (default: all)",
     )
     parser.add_argument("--trials", type=int, default=2, help="bench eval: trials per bag state")
@@ -287,6 +290,12 @@ def main(argv=None) -> int:
     parser.add_argument("--sequences", type=int, default=36, help="sequences per epoch")
     parser.add_argument("--steps", type=int, default=200, help="time steps per sequence")
     parser.add_argument("--batch", type=int, default=18, help="sequences per batch")
+    parser.add_argument("--threads", type=int, default=1, help="bench train: torch threads")
+    parser.add_argument(
+        "--paths",
+        default="float32,bfloat16,compile,compile+bfloat16",
+        help="bench train: the update's paths, the first the baseline (%(default)s)",
+    )
     parser.add_argument("--json", help="also write the figures to this JSON file")
     args, rest = parser.parse_known_args(argv)
     if args.what == "sim":
@@ -310,6 +319,12 @@ def main(argv=None) -> int:
         elif args.what == "eval":
             r = bench_eval(args.checkpoint, args.trials)
             print_eval_report(r)
+        elif args.what == "train":
+            from zipdpl import bench_train
+
+            paths = tuple(args.paths.split(","))
+            r = bench_train.bench_train(args.variant, args.threads, args.repeats, paths)
+            bench_train.print_report(r)
         else:
             r = _bench_model(args)
     except ValueError as e:
@@ -322,7 +337,7 @@ def main(argv=None) -> int:
 def check_args(args) -> None:
     """Refuse a bad flag of ``bench`` before any benchmark runs: sizes, the checkpoint (read and
     checked), the JSON output path."""
-    for name in ("trials", "repeats", "sequences", "steps", "batch"):
+    for name in ("trials", "repeats", "sequences", "steps", "batch", "threads"):
         check_int(f"--{name}", getattr(args, name))
     if args.checkpoint is not None and args.what in ("all", "policy", "eval"):
         from zipdpl.checkpoint import load_checkpoint

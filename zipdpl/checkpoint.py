@@ -193,9 +193,14 @@ ABSENT_MEANS = {
     "burn_in": False,
     "lr_schedule": "constant",
     "feedback": 0.0,
+    "image_weight": 1.0,
+    "tactile_weight": 1.0,
+    "compile": False,
+    "precision": "float32",
 }
 """Training settings that a checkpoint's ``train_config`` may lack, and what a run without them
-did: ``window_to_end`` was added after runs were saved; the others are studies
+did: ``window_to_end``, ``image_weight``, ``tactile_weight``, ``compile`` and ``precision`` were
+added after runs were saved; the others are studies
 (zipdpl/research/) whose hooks record them, and a run that records none used none."""
 RESUME_FREE = ("epochs", "device", "threads", "out")
 """Training settings that a resumed run may change."""

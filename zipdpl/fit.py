@@ -26,18 +26,26 @@ state, and ``--skip`` leaves them out):
   still be slow: at 0.9 the arm runs a tenth behind the demonstrations and a state-(ii) trial,
   whose demos take 8.6 of its 10 s, times out.
 
+Beside the joints, the model's other predictions on the same trials, per state: the one-tick-ahead
+errors of its predicted image (grey levels), tactility (N) and attention points (px), each beside
+copying the present observation and (image, tactility) the trial's mean (zipdpl/predictions.py),
+over every tick of the trials (``skip`` is for the commands only).
+
 The seeds default to the selection seeds (2000-...), never the demos' (0-35) nor the evaluation's
 (1000-1029). ``fit`` returns a dict: per state and "all", for "model", "stand_still" and
-"constant_velocity", the per-joint lists and their means, and the model's ``pace``.
+"constant_velocity", the per-joint lists and their means, the model's ``pace``, and under
+"prediction" {modality: {predictor: mean error}}.
 """
 
 import argparse
 import json
 import sys
+from types import SimpleNamespace
 
 import numpy as np
 
 from zipdpl.checks import check_int
+from zipdpl.predictions import as_numpy, format_predictions, pool, prediction_errors
 from zipdpl.sim.bag_states import BAG_STATES
 
 DEFAULT_SEED = 2000  # the selection seeds
@@ -48,12 +56,18 @@ PACE_TICKS = 20  # one second at 20 Hz: the part of a trial over which ``pace`` 
 
 def trial_errors(env, policy, seed: int, bag_state: str) -> dict:
     """One expert trial, the policy teacher-forced on it: {predictor: (T, 7) signed errors in rad},
-    one row per tick (the proposal for that tick minus the expert's command)."""
+    one row per tick (the proposal for that tick minus the expert's command), and under
+    "prediction" the one-tick-ahead errors of the model's predicted image, tactility and attention
+    points beside their baselines (``zipdpl.predictions.prediction_errors`` over the trial)."""
+    import torch
+
     from zipdpl.sim.expert import ScriptedExpert
     from zipdpl.sim.rollout import run_episode
 
     proposals, previous = [], []  # what each predictor proposed before the next command
     errors = {k: [] for k in PREDICTORS}
+    seen = {"image": [], "tactile": [], "outputs": []}  # per tick: the model's inputs, outputs
+    b, use_tactile = policy.bounds, policy.model.cfg.use_tactile
     policy.reset()
 
     def on_tick(tick, obs, info, action):
@@ -61,16 +75,35 @@ def trial_errors(env, policy, seed: int, bag_state: str) -> dict:
             a = np.asarray(action[:7], np.float64)
             for k, p in zip(PREDICTORS, proposals[-1], strict=True):
                 errors[k].append(p - a)
+        seen["image"].append(b.scale_image(obs["image"]))  # (3, H, W), every tick's frame
+        if use_tactile:  # the reading itself (not clipped to the scaling's range)
+            seen["tactile"].append(b.scale_tactile(obs["tactile"]))  # (6, 4, 4)
+        model = np.asarray(policy.act(obs)[:7], np.float64)
+        seen["outputs"].append(policy.output)  # the last frame's too: its attention points
         if info["done"]:
             return
         q = np.asarray(obs["joints"][:7], np.float64)
         q_prev = previous[-1] if previous else q
-        model = np.asarray(policy.act(obs)[:7], np.float64)
         proposals.append((model, q, q + (q - q_prev)))
         previous.append(q)
 
     run_episode(env, ScriptedExpert(env), seed, bag_state, on_tick=on_tick)
-    return {k: np.array(v) for k, v in errors.items()}
+    res = {k: np.array(v) for k, v in errors.items()}
+    outs = seen["outputs"]  # one per frame; the last frame's predictions are compared with none
+
+    def stacked(name):  # the outputs' ``name`` over the trial: (1, T, ...)
+        return torch.stack([getattr(o, name)[0] for o in outs])[None]
+
+    out = SimpleNamespace(
+        image=stacked("image"),
+        tactile=stacked("tactile") if use_tactile else None,
+        points=stacked("points"),
+        predicted_points=stacked("predicted_points"),
+    )
+    image = torch.stack(seen["image"])[None]  # (1, T, 3, H, W)
+    tactile = torch.stack(seen["tactile"])[None] if use_tactile else None
+    res["prediction"] = prediction_errors(out, image, tactile, b.tactile_hi - b.tactile_lo)
+    return res
 
 
 def summarise(trials: list[dict], skip: int) -> dict:
@@ -140,8 +173,10 @@ def fit(
     finally:
         torch.set_num_threads(threads)
         env.close()
-    res = {st: summarise(ts, skip) for st, ts in by_state.items()}
-    res["all"] = summarise([t for ts in by_state.values() for t in ts], skip)
+    groups = {**by_state, "all": [t for ts in by_state.values() for t in ts]}
+    res = {st: summarise(ts, skip) for st, ts in groups.items()}
+    for st, ts in groups.items():  # every pair (t, t+1) of the trials, the first ticks too
+        res[st]["prediction"] = as_numpy(pool([t["prediction"] for t in ts]))
     return {
         "checkpoint": checkpoint_name(ckpt),
         "variant": ckpt["variant"],
@@ -183,6 +218,11 @@ def format_fit(res: dict) -> str:
         f"pace of the model's steps along the expert's (1: the demonstrations'): {paces}",
         f"model / stand still, all states: {m['error']['mean'] / s['error']['mean']:.2f} "
         "(below 0.5: the fit the closed-loop issue asks for)",
+        "",
+        "One-tick-ahead predictions (the prediction at t against the observation at t+1), beside "
+        "copying the present observation and the trial's mean (zipdpl/predictions.py):",
+        "",
+        *format_predictions({st: b["prediction"] for st, b in res["states"].items()}),
     ]
     return "\n".join(lines)
 

@@ -52,6 +52,27 @@ class LossTerms:
         return {k: float(v.detach()) for k, v in vars(self).items() if v is not None}
 
 
+@dataclass(frozen=True)
+class LossWeights:
+    """The weights of g's terms in the total, alpha apart (the paper: all 1); what the trainer
+    passes to ``combined_loss`` (``zipdpl.train.TrainConfig.loss_weights``)."""
+
+    image: float = 1.0
+    """Multiplies g_i."""
+    tactile: float = 1.0
+    """Multiplies g_p."""
+    joints: float = 1.0
+    """Multiplies g_a."""
+
+    def as_kwargs(self) -> dict:
+        """``combined_loss``'s keyword arguments for these weights."""
+        return {
+            "image_weight": self.image,
+            "tactile_weight": self.tactile,
+            "joints_weight": self.joints,
+        }
+
+
 # --- the paper's loss terms -------------------------------------------------------------------
 
 
@@ -96,7 +117,15 @@ def step_code(next_joints, joints, step_range: float) -> torch.Tensor:
 
 
 def combined_loss(
-    out, image, tactile, joints, alpha: float, smt=None, joints_weight: float = 1.0
+    out,
+    image,
+    tactile,
+    joints,
+    alpha: float,
+    smt=None,
+    joints_weight: float = 1.0,
+    image_weight: float = 1.0,
+    tactile_weight: float = 1.0,
 ) -> LossTerms:
     """Eq. (TotalLoss) for one batch of sequences under next-step prediction.
 
@@ -106,6 +135,8 @@ def combined_loss(
     ``joints_weight`` multiplies g_a in the total (the paper: 1). The trainer's default for SMT
     variants is J, which makes g_a the usual cross-entropy averaged over joints only
     (zipdpl/train.py says why); ``LossTerms.joints`` is always the unweighted g_a.
+    ``image_weight`` and ``tactile_weight`` multiply g_i and g_p likewise (the paper: 1; the
+    trainer's ``TrainConfig.image_weight``, ``tactile_weight``); the terms stay unweighted.
     """
     if image.shape[1] < 2:
         raise ValueError(
@@ -136,10 +167,24 @@ def combined_loss(
         g_a = joint_mse_loss(out.joint_code[:, :-1], code)
     g_f = point_loss(out.predicted_points[:, :-1], out.points[:, 1:])
 
-    total = g_i + float(joints_weight) * g_a + alpha * g_f
-    if g_p is not None:
-        total = total + g_p
-    return LossTerms(image=g_i, tactile=g_p, joints=g_a, points=g_f, total=total)
+    terms = LossTerms(image=g_i, tactile=g_p, joints=g_a, points=g_f, total=None)
+    return weigh(terms, alpha, joints_weight, image_weight, tactile_weight)
+
+
+def weigh(
+    terms: LossTerms,
+    alpha: float,
+    joints_weight: float = 1.0,
+    image_weight: float = 1.0,
+    tactile_weight: float = 1.0,
+) -> LossTerms:
+    """``terms`` with their total g = w_i g_i + w_p g_p + w_a g_a + alpha g_f (Eq. TotalLoss,
+    the weights 1 in the paper); the terms themselves unchanged."""
+    total = float(image_weight) * terms.image + float(joints_weight) * terms.joints
+    total = total + float(alpha) * terms.points
+    if terms.tactile is not None:
+        total = total + float(tactile_weight) * terms.tactile
+    return LossTerms(terms.image, terms.tactile, terms.joints, terms.points, total)
 
 
 # --- the annealed weight alpha ----------------------------------------------------------------

@@ -285,7 +285,10 @@ class DeepPredictiveModel(nn.Module):
 
     def _run(self, image, tactile, joints, state, b, t) -> ModelOutput:
         x, points, features = self.encode(image, tactile, joints)
-        h, state = self.lstm(x, state)  # h: (B, T, hidden), the LSTM over all T at once
+        # plumbing: the LSTM in float32 under bfloat16 autocast too (oneDNN has no bfloat16 LSTM
+        # on CPUs without native bfloat16; TrainConfig.precision); a no-op otherwise
+        with torch.autocast(x.device.type, enabled=False):
+            h, state = self.lstm(x.float(), state)  # h: (B, T, hidden), over all T at once
         return self.decode(h, state, points, features, joints)
 
     # ``encode`` and ``decode`` are the two halves of ``forward`` around the LSTM, public so that
@@ -369,7 +372,9 @@ class DeepPredictiveModel(nn.Module):
         cfg = self.cfg
         b, t = h.shape[:2]
         if cfg.use_smt:
-            logits = self.joint_head(h).reshape(b, t, cfg.joints, cfg.bins)  # (B, T, M, J)
+            # .float(): in float32 under bfloat16 autocast too (TrainConfig.precision; a no-op
+            # otherwise): the softmax over 1000 bins and its decode need float32's resolution
+            logits = self.joint_head(h).float().reshape(b, t, cfg.joints, cfg.bins)  # (B,T,M,J)
             return self.smt.decode(torch.softmax(logits, dim=-1)), logits  # (B, T, M)
         return torch.sigmoid(self.joint_head(h)), None  # (B, T, M)
 

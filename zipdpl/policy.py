@@ -128,6 +128,7 @@ class Policy:
     def reset(self):
         """Start a new trial: zero LSTM state, empty history."""
         self.state = None
+        self.output = None  # the model's outputs of the last tick (``act``)
         self.tick = 0
         self.history: list[dict] = []
 
@@ -151,7 +152,7 @@ class Policy:
         if self.model.cfg.use_tactile:
             tactile = b.scale_tactile(obs["tactile"], clip=True)[None]  # (1, 6, 4, 4)
         out = self.model.step(image, tactile, joints, self.state)
-        self.state = out.state
+        self.state, self.output = out.state, out  # ``output``: the last tick's ModelOutput
         target = b.unscale_joints(out.joints[0]) + self.command_offset  # (8,) rad, m
         action = target.numpy().astype(np.float32)
         if not np.isfinite(action).all():

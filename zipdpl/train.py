@@ -59,9 +59,10 @@ from zipdpl.checkpoint import (
 )
 from zipdpl.checks import check_int, check_number
 from zipdpl.data import LABELS, DemoDataset, add_noise, find_demos, split_demos
-from zipdpl.losses import AlphaSchedule, combined_loss
+from zipdpl.losses import AlphaSchedule, LossWeights, combined_loss, weigh
 from zipdpl.model import DeepPredictiveModel, ModelConfig, ModelOutput, get_variant, model_name
 from zipdpl.perf import flush_denormals, keep_freed_memory
+from zipdpl.predictions import pool, prediction_errors
 from zipdpl.runlock import run_lock
 
 LOG = "log.jsonl"
@@ -121,6 +122,10 @@ class TrainConfig:
     """What the joint predictions learn: "commands", the arm targets the expert sent at t (the
     robot is driven by commands, and its servos move a little less per tick than commanded), or
     "next_joints", the joints measured at t + 1 (the paper). ``zipdpl.data.demo_labels``."""
+    image_weight: float = 1.0
+    """The weight of g_i in g (the paper: 1)."""
+    tactile_weight: float = 1.0
+    """The weight of g_p in g (the paper: 1)."""
     alpha_start: float = 1e-4
     """alpha at epoch 0 (the paper: 1e-4)."""
     alpha_end: float = 0.1
@@ -135,6 +140,16 @@ class TrainConfig:
     """"auto" (CUDA when present, else CPU), "cpu" or "cuda"."""
     threads: int | None = None
     """CPU threads for torch (None: torch's default, all cores)."""
+    precision: str = "float32"
+    """Plumbing, not the paper's method: "float32", or "bfloat16": the forward pass under
+    ``torch.autocast`` in bfloat16 (the SMT's logits, softmax and decode, and the losses stay
+    float32). Fast only where the CPU computes bfloat16 natively (AVX512_BF16, AMX); elsewhere it
+    is emulated and slower (``python -m zipdpl bench train`` measures both)."""
+    compile: bool = False
+    """Plumbing, not the paper's method: run the model's forward pass and the loss through
+    ``torch.compile`` (fused kernels: the same arithmetic, equal up to float rounding). The first
+    batches of a run compile (minutes on 2 cores; cached on disk for the next run).
+    ``python -m zipdpl bench train`` measures what it gains (docs/performance.md)."""
     allow_other_scene: bool = False
     """Train on demos recorded on another scene version than the simulator's (refused by
     default: they would teach motions this simulator does not reward)."""
@@ -150,6 +165,11 @@ class TrainConfig:
         """The weight of g_a in g (see ``joint_loss``); 1 without SMT (MSE of the joints)."""
         cfg = self.model_config()
         return float(cfg.bins) if (self.joint_loss == "per_joint" and cfg.use_smt) else 1.0
+
+    def loss_weights(self) -> LossWeights:
+        """The weights of g_i, g_p and g_a in g (``image_weight``, ``tactile_weight``,
+        ``joints_weight()``)."""
+        return LossWeights(self.image_weight, self.tactile_weight, self.joints_weight())
 
     def schedule(self) -> AlphaSchedule:
         end = self.alpha_end_epoch or max(1, self.epochs // 10)
@@ -249,7 +269,8 @@ def train(
         if start >= tc.epochs:
             return model.eval(), ckpt_path
 
-        schedule, joints_weight = tc.schedule(), tc.joints_weight()
+        schedule, weights = tc.schedule(), tc.loss_weights()
+        net, forward, loss = update_parts(tc, model, hooks.forward)
         noise = (tc.image_noise, tc.joints_noise)
         bar = tqdm(
             range(start, tc.epochs), initial=start, total=tc.epochs, disable=not progress_bar
@@ -274,7 +295,7 @@ def train(
                     _to(noisy, device), _to(clean, device), idx, first, train_set, gen, noise
                 )
                 try:
-                    lt = update(model, opt, batch, alpha, joints_weight, hooks.forward)
+                    lt = update(net, opt, batch, alpha, weights, forward, loss)
                 except TrainingDiverged as e:
                     bar.close()
                     raise _diverged(e, epoch, ckpt_path) from None
@@ -285,7 +306,7 @@ def train(
             row = {"epoch": epoch, "alpha": alpha, "lr": lr}
             row.update({k: v / len(items) for k, v in sums.items()})
             if val_set is not None and ((epoch + 1) % tc.val_every == 0 or epoch + 1 == tc.epochs):
-                row.update(validation_row(model, val_set, alpha, joints_weight))
+                row.update(validation_row(model, val_set, alpha, weights))
             row["time"] = round(elapsed + time.time() - t0, 2)
             _append_log(log_path, row)
             bar.set_postfix({k: f"{row[k]:.4g}" for k in ("total", "image", "joints") if k in row})
@@ -302,21 +323,29 @@ def train(
         return model.eval(), ckpt_path
 
 
-def batch_loss(model, batch: Batch, alpha: float, joints_weight: float = 1.0, forward=None):
+def batch_loss(
+    model,
+    batch: Batch,
+    alpha: float,
+    weights: LossWeights | None = None,
+    forward=None,
+    loss=None,
+):
     """The combined loss g of one batch: the model run over ``batch.inputs`` by ``forward``
     (default ``teacher_forcing``), its predictions compared with ``batch.targets`` (the joint
     predictions with their labels ``joints_target`` where the dataset has them, else with the
-    next joints)."""
+    next joints); ``weights``: the terms' weights in g (default: all 1). ``loss``:
+    ``combined_loss`` (the default) or its compiled form (``compiled``)."""
     out = (forward or teacher_forcing)(model, batch)
     t = batch.targets
-    return combined_loss(
+    return (loss or combined_loss)(
         out,
         t["image"],
         t["tactile"],
         t.get("joints_target", t["joints"]),
         alpha,
         smt=getattr(model, "smt", None),
-        joints_weight=joints_weight,
+        **(weights or LossWeights()).as_kwargs(),
     )
 
 
@@ -342,9 +371,13 @@ def check_config(tc: TrainConfig):
     check_int("threads", tc.threads, 1, none=True)
     for name in ("image_noise", "joints_noise"):
         check_number(name, getattr(tc, name), 0, 1)
+    for name in ("image_weight", "tactile_weight"):
+        check_number(name, getattr(tc, name), 0)
     for name in ("alpha_start", "alpha_end"):
         check_number(name, getattr(tc, name), 0, 1, lo_open=True, hi_open=False)
     check_int("alpha_end_epoch", tc.alpha_end_epoch, 1, none=True, what="epochs")
+    if tc.precision not in ("float32", "bfloat16"):
+        raise ValueError(f"precision: expected 'float32' or 'bfloat16', got {tc.precision!r}")
     if tc.labels not in LABELS:
         raise ValueError(f"labels: expected one of {LABELS}, got {tc.labels!r}")
     if tc.joint_loss not in ("per_joint", "paper"):
@@ -451,11 +484,19 @@ def _to(batch: dict, device) -> dict:
     return {k: v.to(device) for k, v in batch.items()}
 
 
-def update(model, opt, batch: Batch, alpha: float, joints_weight: float = 1.0, forward=None):
+def update(
+    model,
+    opt,
+    batch: Batch,
+    alpha: float,
+    weights: LossWeights | None = None,
+    forward=None,
+    loss=None,
+):
     """One Adam step on the combined loss g of ``batch`` (``batch_loss``); returns its terms, or
-    raises ``TrainingDiverged`` (before the step) if a term is NaN or inf. ``bench model`` times
-    this same update."""
-    lt = batch_loss(model, batch, alpha, joints_weight, forward)
+    raises ``TrainingDiverged`` (before the step) if a term is NaN or inf. ``bench model`` and
+    ``bench train`` time this same update."""
+    lt = batch_loss(model, batch, alpha, weights, forward, loss)
     terms = lt.as_dict()
     bad = [k for k, v in terms.items() if not np.isfinite(v)]
     if bad:
@@ -464,6 +505,41 @@ def update(model, opt, batch: Batch, alpha: float, joints_weight: float = 1.0, f
     lt.total.backward()
     opt.step()
     return lt
+
+
+def update_parts(tc: TrainConfig, model: DeepPredictiveModel, forward=teacher_forcing) -> tuple:
+    """How ``update`` runs under ``tc``'s plumbing settings: (the model to call, the forward hook,
+    the loss function), the model and the loss compiled where ``tc.compile``, the forward under
+    bfloat16 autocast where ``tc.precision`` says so. ``train`` and ``bench train`` use it."""
+    net, loss = compiled(model) if tc.compile else (model, combined_loss)
+    if tc.precision == "bfloat16":
+        forward = in_bfloat16(forward, next(model.parameters()).device.type)
+    return net, forward, loss
+
+
+def in_bfloat16(forward, device_type: str = "cpu"):
+    """The forward hook ``forward`` under ``torch.autocast`` in bfloat16
+    (``TrainConfig.precision``); the loss is computed after, in float32."""
+
+    def run(model, batch):
+        with torch.autocast(device_type, dtype=torch.bfloat16):
+            return forward(model, batch)
+
+    return run
+
+
+def compiled(model: DeepPredictiveModel) -> tuple:
+    """``TrainConfig.compile`` (plumbing): (the model with its forward compiled, the combined
+    loss compiled), for ``update``. The model's parameters are the same tensors (the optimizer and
+    checkpoints keep using ``model``). The loss is compiled without alpha and the weights, which
+    are applied after (``zipdpl.losses.weigh``), so that alpha's steps do not recompile it."""
+    net = torch.compile(model)
+    inner = torch.compile(combined_loss)
+
+    def loss(out, image, tactile, joints, alpha, smt=None, **weights):
+        return weigh(inner(out, image, tactile, joints, 0.0, smt=smt), alpha, **weights)
+
+    return net, loss
 
 
 def _diverged(e: TrainingDiverged, epoch: int, ckpt_path: Path) -> TrainingDiverged:
@@ -496,7 +572,11 @@ def window_starts(dataset: DemoDataset, window: int, gen: torch.Generator, to_en
 
 @torch.no_grad()
 def evaluate_loss(
-    model, dataset: DemoDataset, alpha: float, batch_size: int = 18, joints_weight: float = 1.0
+    model,
+    dataset: DemoDataset,
+    alpha: float,
+    batch_size: int = 18,
+    weights: LossWeights | None = None,
 ) -> dict:
     """Mean loss terms over ``dataset`` without noise, teacher-forced (validation)."""
     model.eval()
@@ -506,36 +586,52 @@ def evaluate_loss(
         idx = torch.arange(i, min(i + batch_size, len(dataset)))
         b = _to(dataset.batch(idx), device)
         batch = Batch(b, b, idx, None, dataset, None, (0.0, 0.0))
-        lt = batch_loss(model, batch, alpha, joints_weight)
+        lt = batch_loss(model, batch, alpha, weights)
         for k, v in lt.as_dict().items():
             sums[k] = sums.get(k, 0.0) + v * len(idx)
     model.train()
     return {k: v / len(dataset) for k, v in sums.items()}
 
 
-def validation_row(model, val_set: DemoDataset, alpha: float, joints_weight: float) -> dict:
-    """The log's validation fields: every loss term (``val_total``, ...) and the fit in robot
+def validation_row(model, val_set: DemoDataset, alpha: float, weights: LossWeights) -> dict:
+    """The log's validation fields: every loss term (``val_total``, ...), the fit in robot
     units, the teacher-forced next-step error of the 7 arm joints beside copying the present
-    joints (zipdpl/fit.py measures the same against the expert's commands on fresh trials)."""
-    terms = evaluate_loss(model, val_set, alpha, joints_weight=joints_weight)
+    joints (zipdpl/fit.py measures the same against the expert's commands on fresh trials), and
+    the one-tick-ahead errors of the predicted image, tactility and attention points beside their
+    baselines (zipdpl/predictions.py): ``val_image_grey`` (``_copy_``, ``_mean_``),
+    ``val_tactile_N`` (likewise), ``val_points_px`` (``val_points_copy_px``)."""
+    terms = evaluate_loss(model, val_set, alpha, weights=weights)
     row = {f"val_{k}": v for k, v in terms.items()}
-    err = next_step_joint_error(model, val_set)
-    model.train()
+    b, o = _teacher_forced(model, val_set)
+    err = next_step_joint_error(model, val_set, (b, o))
     row["val_next_step_mrad"] = round(1000 * float(np.mean(err["model"][:7])), 4)
     row["val_copy_mrad"] = round(1000 * float(np.mean(err["copy"][:7])), 4)
+    span = val_set.bounds.tactile_hi - val_set.bounds.tactile_lo
+    pred = pool([prediction_errors(o, b["image"], b["tactile"], span, val_set.motion_ticks)])
+    unit = {"image": "grey", "tactile": "N", "points": "px"}
+    for m, v in pred.items():
+        for p, x in v.items():
+            row[f"val_{m}_{'' if p == 'model' else p + '_'}{unit[m]}"] = round(x, 5)
+    model.train()
     return row
 
 
 @torch.no_grad()
-def next_step_joint_error(model, dataset: DemoDataset) -> dict:
+def _teacher_forced(model, dataset: DemoDataset) -> tuple:
+    """(the whole dataset as one batch, the model's outputs over it), teacher-forced."""
+    model.eval()
+    b = dataset.batch(range(len(dataset)))
+    return b, model(b["image"], b["tactile"] if model.cfg.use_tactile else None, b["joints"])
+
+
+@torch.no_grad()
+def next_step_joint_error(model, dataset: DemoDataset, forward=None) -> dict:
     """Teacher-forced next-step joint error in rad (m for the gripper): the mean over demos and
     ticks of |decoded prediction for t+1 - its label| per joint (the label: the joints at t+1,
     or the commands where the dataset's ``labels`` say so), and the same for "copying" the
-    joints at t (the error of predicting no motion), the bar a useful model must beat."""
-    model.eval()
-    b = dataset.batch(range(len(dataset)))
-    tac = b["tactile"] if model.cfg.use_tactile else None
-    o = model(b["image"], tac, b["joints"])
+    joints at t (the error of predicting no motion), the bar a useful model must beat.
+    ``forward``: ``_teacher_forced``'s (batch, outputs) where already computed."""
+    b, o = _teacher_forced(model, dataset) if forward is None else forward
     span = dataset.bounds.joints_hi - dataset.bounds.joints_lo  # [0, 1] -> rad, m
     target = b.get("joints_target", b["joints"])[:, 1:] * span
     pred = (o.joints[:, :-1] * span - target).abs().mean(dim=(0, 1))  # (8,)

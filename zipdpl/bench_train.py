@@ -1,0 +1,204 @@
+"""``python -m zipdpl bench train``: the trainer's update, float32 beside its fast paths, against
+what this CPU can compute.
+
+Plumbing, not the paper's method. One update of the recipe (``zipdpl.train.update``: forward,
+combined loss, backward, Adam step) on a batch the trainer's own pipeline cuts from the sample demos
+(18 windows of 100 ticks, uint8 frames to float, the input noise drawn), under each path's settings
+(``zipdpl.train.update_parts``, the same function ``train`` uses):
+
+- ``float32``: today's trainer, eager;
+- ``bfloat16``: the forward under bfloat16 autocast (``TrainConfig.precision``);
+- ``compile``: the forward and the loss through ``torch.compile`` (``TrainConfig.compile``);
+- ``compile+bfloat16``: both.
+
+The paths are timed side by side in one run, interleaved (A B C D A B C D ...), the median of
+``repeats`` each after two warm-up updates (the first compiles: its time is reported apart), at
+the same thread count. Beside them: the update's floating-point work (torch's FlopCounterMode
+over one float32 forward and backward: the GFLOP/s each path achieves) and this CPU's measured
+rates for a 2048 x 2048 matrix product in float32 and bfloat16 at the same threads, the ceiling a
+dense kernel reaches here. The first update of every path is compared with float32's losses.
+
+    python -m zipdpl bench train                        # 1 thread, all four paths
+    python -m zipdpl bench train --threads 2 --paths float32,compile --repeats 7
+"""
+
+import statistics
+import time
+
+import torch
+
+PATHS = {
+    "float32": {},
+    "bfloat16": {"precision": "bfloat16"},
+    "compile": {"compile": True},
+    "compile+bfloat16": {"compile": True, "precision": "bfloat16"},
+}
+
+
+def matmul_rate(dtype, threads: int, n: int = 2048, repeats: int = 5) -> float:
+    """GFLOP/s of an n x n matrix product in ``dtype`` at ``threads`` threads (median)."""
+    torch.set_num_threads(threads)
+    g = torch.Generator().manual_seed(0)
+    a = torch.randn(n, n, generator=g).to(dtype)
+    b = torch.randn(n, n, generator=g).to(dtype)
+    a @ b  # warm-up
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        a @ b
+        times.append(time.perf_counter() - t0)
+    return 2 * n**3 / statistics.median(times) / 1e9
+
+
+def bf16_native() -> bool:
+    """Whether oneDNN computes bfloat16 natively on this CPU (AVX512_BF16 or AMX)."""
+    try:
+        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except (AttributeError, RuntimeError):
+        return False
+
+
+def _setup(variant, settings, dataset, seed=0, window=None):
+    """A fresh model and Adam as ``train`` makes them, and its update's parts for ``settings``."""
+    from zipdpl.model import DeepPredictiveModel
+    from zipdpl.train import TrainConfig, update_parts
+
+    tc = TrainConfig(variant=variant, **settings)
+    if window is not None:
+        tc = TrainConfig(variant=variant, window=window, **settings)
+    torch.manual_seed(seed)
+    model = DeepPredictiveModel(tc.model_config())
+    opt = torch.optim.Adam(model.parameters(), lr=tc.lr, betas=tuple(tc.betas))
+    net, forward, loss = update_parts(tc, model)
+    gen = torch.Generator().manual_seed(seed + 1)
+    return tc, model, opt, (net, forward, loss), gen
+
+
+def _one_update(tc, opt, parts, gen, dataset, batch_size):
+    """One update through the trainer's pipeline: the windows cut, the batch and its noise made,
+    ``zipdpl.train.update``. Returns (seconds, loss terms)."""
+    from zipdpl.data import add_noise
+    from zipdpl.train import Batch, update, window_starts
+
+    net, forward, loss = parts
+    t0 = time.perf_counter()
+    items, starts = window_starts(dataset, tc.window, gen, tc.window_to_end)
+    idx, first = items[:batch_size], starts[:batch_size]
+    clean = dataset.batch(idx, first, tc.window)
+    noisy = add_noise(clean, tc.image_noise, tc.joints_noise, generator=gen)
+    batch = Batch(noisy, clean, idx, first, dataset, gen, (tc.image_noise, tc.joints_noise))
+    lt = update(net, opt, batch, tc.schedule()(0), tc.loss_weights(), forward, loss)
+    return time.perf_counter() - t0, lt.as_dict()
+
+
+def update_flops(variant, dataset, batch_size, window=None) -> float:
+    """Floating-point operations of one float32 update's forward and backward (FlopCounterMode)."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    tc, _, opt, parts, gen = _setup(variant, {}, dataset, window=window)
+    counter = FlopCounterMode(display=False)
+    with counter:
+        _one_update(tc, opt, parts, gen, dataset, batch_size)
+    return float(counter.get_total_flops())
+
+
+def bench_train(
+    variant: str = "D",
+    threads: int = 1,
+    repeats: int = 5,
+    paths=tuple(PATHS),
+    data=None,
+    batch_size: int = 18,
+    window: int | None = None,
+    matmul_n: int = 2048,
+) -> dict:
+    """The figures of ``bench train`` (module docstring) as a dict. ``data``: a demo folder
+    (default the sample demos); ``window``: ticks per window (default the recipe's);
+    ``matmul_n``: the matrix products' size (bfloat16 at most 512 where it is emulated, which
+    runs some 200 times slower)."""
+    from zipdpl.checks import check_int
+    from zipdpl.data import DemoDataset, find_demos
+    from zipdpl.experiment import SAMPLE_DEMOS
+    from zipdpl.perf import flush_denormals, keep_freed_memory
+
+    check_int("threads", threads, 1)
+    check_int("repeats", repeats, 1)
+    unknown = [p for p in paths if p not in PATHS]
+    if unknown or not paths:
+        raise ValueError(f"paths: expected some of {', '.join(PATHS)}, got {list(paths)}")
+    keep_freed_memory()
+    flush_denormals()
+    torch.set_num_threads(threads)
+    dataset = DemoDataset(find_demos(data or SAMPLE_DEMOS))
+    runs, first = {}, {}
+    for name in paths:  # the warm-ups: the first update compiles where the path does
+        tc, model, opt, parts, gen = _setup(variant, PATHS[name], dataset, window=window)
+        t_first, terms = _one_update(tc, opt, parts, gen, dataset, batch_size)
+        _one_update(tc, opt, parts, gen, dataset, batch_size)
+        runs[name] = (tc, opt, parts, gen)
+        first[name] = {"first_update_s": round(t_first, 3), "first_terms": terms}
+    times = {name: [] for name in paths}
+    for _ in range(repeats):  # interleaved, so that a slower minute of the machine hits all
+        for name in paths:
+            tc, opt, parts, gen = runs[name]
+            times[name].append(_one_update(tc, opt, parts, gen, dataset, batch_size)[0])
+    flops = update_flops(variant, dataset, batch_size, window)
+    torch.set_num_threads(threads)
+    native = bf16_native()
+    rates = {"float32": matmul_rate(torch.float32, threads, matmul_n)}
+    rates["bfloat16"] = matmul_rate(
+        torch.bfloat16, threads, matmul_n if native else min(matmul_n, 512)
+    )
+    torch.set_num_threads(threads)
+    base = statistics.median(times[paths[0]])
+    res = {
+        "variant": variant,
+        "threads": threads,
+        "repeats": repeats,
+        "batch": f"{batch_size} windows x {runs[paths[0]][0].window} ticks",
+        "update_gflop": round(flops / 1e9, 2),
+        "matmul_gflops": {k: round(v, 1) for k, v in rates.items()},
+        "bf16_native": native,
+        "baseline": paths[0],
+        "paths": {},
+    }
+    for name in paths:
+        med = statistics.median(times[name])
+        res["paths"][name] = {
+            "update_s": round(med, 4),
+            "times_s": [round(t, 4) for t in times[name]],
+            "speedup": round(base / med, 3),
+            "gflops": round(flops / med / 1e9, 2),
+            **first[name],
+        }
+    return res
+
+
+def print_report(r: dict) -> None:
+    import platform
+
+    print(
+        f"zipdpl bench train  ({platform.machine()}, torch {torch.__version__}, "
+        f"{r['threads']} thread(s), median of {r['repeats']}, interleaved)"
+    )
+    print(
+        f"  variant {r['variant']}, one update of {r['batch']} (zipdpl.train.update, with the "
+        f"batch and its noise made): {r['update_gflop']} GFLOP forward and backward"
+    )
+    m = r["matmul_gflops"]
+    print(
+        f"  this CPU, 2048x2048 matrix product: float32 {m['float32']} GFLOP/s, bfloat16 "
+        f"{m['bfloat16']} GFLOP/s "
+        f"({'native' if r['bf16_native'] else 'emulated: no AVX512_BF16/AMX'})"
+    )
+    print(f"  {'path':18s} {'s/update':>9s} {'speedup':>8s} {'GFLOP/s':>8s} {'first (s)':>10s}")
+    for name, p in r["paths"].items():
+        print(
+            f"  {name:18s} {p['update_s']:9.3f} {p['speedup']:7.2f}x {p['gflops']:8.1f} "
+            f"{p['first_update_s']:10.1f}"
+        )
+    base = r["paths"][r["baseline"]]["first_terms"]
+    for name, p in r["paths"].items():
+        diff = max(abs(p["first_terms"][k] - v) / max(abs(v), 1e-12) for k, v in base.items())
+        print(f"  first update's loss terms, {name} vs {r['baseline']}: largest relative "
+              f"difference {diff:.2e}")  # fmt: skip
