@@ -1,5 +1,7 @@
 """Notebook 04's exercise: the solution passes its check, and plausible wrong answers fail it."""
 
+import pytest
+import torch
 from solutions import losses as solutions
 
 from zipdpl.exercises.losses import check_alpha_schedule
@@ -44,3 +46,68 @@ def test_stub_is_not_done_yet(capsys):
 
     assert not check_alpha_schedule(stub)
     assert "not done yet" in capsys.readouterr().out
+
+
+# --- g_a ----------------------------------------------------------------------------------------
+
+
+def test_angle_loss_solution_passes(capsys):
+    from zipdpl.exercises.losses import check_angle_loss
+
+    assert check_angle_loss(solutions.my_angle_loss)
+    assert "[PASS]" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "slip, message",
+    [
+        (lambda z, s: (s * torch.log_softmax(z, -1)).sum((-2, -1)).mean() / (8 * 1000), "minus"),
+        (
+            lambda z, s: -(s * torch.log(torch.softmax(z, -1))).sum((-2, -1)).mean() / 8000,
+            "underflow",
+        ),
+        (lambda z, s: -(s * torch.log_softmax(z, -1)).sum((-2, -1)).mean() / 8, "over M only"),
+    ],
+    ids=["no minus sign", "log of softmax", "averaged over M only"],
+)
+def test_angle_loss_slips_fail_and_are_named(slip, message, capsys):
+    from zipdpl.exercises.losses import check_angle_loss
+
+    assert not check_angle_loss(slip)
+    assert message in capsys.readouterr().out
+
+
+def test_the_angle_loss_reference_is_zipdpls_loss():
+    """The check's equation agrees with the package's smt_joint_loss (a second computation)."""
+    from zipdpl.exercises.losses import _reference_angle_loss
+    from zipdpl.losses import smt_joint_loss
+
+    g = torch.Generator().manual_seed(0)
+    z, s = torch.randn(2, 3, 8, 50, generator=g), torch.softmax(torch.randn(2, 3, 8, 50), -1)
+    assert float(_reference_angle_loss(z, s)) == pytest.approx(float(smt_joint_loss(z, s)), 1e-5)
+
+
+# --- g_f ----------------------------------------------------------------------------------------
+
+
+def test_point_loss_solution_passes(capsys):
+    from zipdpl.exercises.losses import check_point_loss
+
+    assert check_point_loss(solutions.my_point_loss)
+    assert "[PASS]" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "slip, message",
+    [
+        (lambda f_hat, f: ((f_hat - f) ** 2).mean(), "no shift"),
+        (lambda f_hat, f: ((f_hat[:, 1:] - f[:, :-1]) ** 2).mean(), "the wrong way"),
+        (lambda f_hat, f: ((f_hat[:, :-1] - f[:, 1:]) ** 2).sum((-2, -1)).mean(), "summed"),
+    ],
+    ids=["no shift", "shifted the wrong way", "summed over coordinates"],
+)
+def test_point_loss_slips_fail_and_are_named(slip, message, capsys):
+    from zipdpl.exercises.losses import check_point_loss
+
+    assert not check_point_loss(slip)
+    assert message in capsys.readouterr().out

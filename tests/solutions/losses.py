@@ -1,4 +1,4 @@
-"""Solution to notebook 04's exercise (kept out of the notebook)."""
+"""Solutions to notebook 04's exercises (kept out of the notebook)."""
 
 
 def my_alpha(epoch: int) -> float:
@@ -8,3 +8,18 @@ def my_alpha(epoch: int) -> float:
         return end
     level = epoch // (end_epoch // steps)  # 0 .. 9: one step every 100 epochs
     return start * (end / start) ** (level / steps)
+
+
+def my_angle_loss(logits, target):
+    """Eq. (AngleLoss) with its minus sign: -1/(M J) sum S log S^, from the logits."""
+    import torch
+
+    m, j = logits.shape[-2:]
+    log_probs = torch.log_softmax(logits, dim=-1)  # log S^, stable for sure heads
+    return -(target * log_probs).sum(dim=(-2, -1)).mean() / (m * j)
+
+
+def my_point_loss(predicted_points, points):
+    """Eq. (FeatureLoss): the prediction made at t against the encoder's points at t+1, the mean
+    over the 2K coordinates and the pairs (t, t+1)."""
+    return ((predicted_points[:, :-1] - points[:, 1:]) ** 2).mean()

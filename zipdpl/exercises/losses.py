@@ -1,9 +1,17 @@
-"""Check for notebook 04's exercise: alpha, the weight of the attention-point loss, per epoch.
+"""Checks for notebook 04's exercises: alpha, the weight of the attention-point loss, per epoch;
+g_a, the joints' cross-entropy after the SMT; g_f, the attention-point loss.
 
 ``check_alpha_schedule(my_alpha)`` compares the learner's ``my_alpha(epoch) -> float`` with
 ``zipdpl.losses.AlphaSchedule()`` (the paper's numbers: 1e-4 at epoch 0, 0.1 from epoch 1000 on,
 10 equal steps on a log scale, one every 100 epochs) at the step edges 0, 99, 100, 999, 1000, far
 beyond (5000, 10000) and at every epoch from 0 to 1200.
+
+``check_angle_loss(my_angle_loss)`` compares the learner's g_a(logits, target) with Eq.
+(AngleLoss) written out here (with its minus sign, averaged over M x J), on an untrained head's
+logits and on a sure head's (where log(softmax) underflows), and names the usual slips.
+
+``check_point_loss(my_point_loss)`` compares the learner's g_f(predicted_points, points) over whole
+sequences with a loop over the pairs (t, t+1), and names the slips of the shift and the mean.
 """
 
 from zipdpl.exercises import CheckFailed, run_check
@@ -38,3 +46,109 @@ def _check_alpha_schedule(fn):
 def check_alpha_schedule(fn) -> bool:
     """``fn(epoch) -> alpha``, the paper's schedule: 1e-4 at 0, x 10^(3/10) per 100 epochs, 0.1."""
     return run_check("alpha per epoch (the paper's schedule)", fn, _check_alpha_schedule)
+
+
+# --- g_a: the joints' cross-entropy after the SMT, Eq. (AngleLoss) ----------------------------
+
+
+def _reference_angle_loss(logits, target):
+    """-1/(M J) sum_l sum_m S log S^, averaged over the leading axes, written out here from the
+    equation (log S^ = logits - logsumexp(logits): the stable form)."""
+    import torch
+
+    m, j = logits.shape[-2:]
+    log_probs = logits.double() - torch.logsumexp(logits.double(), dim=-1, keepdim=True)
+    per_row = -(target.double() * log_probs).sum(dim=(-2, -1)) / (m * j)  # (...,)
+    return per_row.mean()
+
+
+def _check_angle_loss(fn):
+    import torch
+
+    from zipdpl.smt import SoftmaxTransform
+
+    g = torch.Generator().manual_seed(4)
+    smt = SoftmaxTransform(bins=1000, sigma=0.1)
+    b, t, m, j = 2, 3, 8, 1000
+    target = smt.encode(torch.rand(b, t, m, generator=g))  # (B, T, M, J) = S(a_{t+1})
+    cases = {
+        "logits of an untrained head": torch.randn(b, t, m, j, generator=g),
+        "logits of a sure head (some bins 200 above the rest)": torch.randn(
+            b, t, m, j, generator=g
+        ).index_fill_(-1, torch.tensor([10, 500, 990]), 200.0),
+    }
+    for name, logits in cases.items():
+        got = fn(logits, target)
+        got = torch.as_tensor(got)
+        if got.numel() != 1:
+            raise CheckFailed(
+                f"{name}: expected one number (a scalar), got shape {tuple(got.shape)}"
+            )
+        got, want = float(got), float(_reference_angle_loss(logits, target))
+        if not torch.isfinite(torch.tensor(got)):
+            raise CheckFailed(
+                f"{name}: got {got}: log(softmax(...)) underflows to -inf where a bin's "
+                "probability is below 1e-45; take log_softmax of the logits"
+            )
+        if got < 0 < want:
+            raise CheckFailed(
+                f"{name}: got {got:.6g}, expected {want:.6g}: the minus sign of the cross-entropy "
+                "is missing (the paper prints the equation without it)"
+            )
+        for k, label in (
+            (1000.0, "over M only: divide by M x J"),
+            (8.0, "over J only: divide by M x J"),
+        ):
+            if abs(got - k * want) <= 1e-4 * abs(k * want):
+                raise CheckFailed(f"{name}: got {got:.6g}, expected {want:.6g}: averaged {label}")
+        if not abs(got - want) <= 1e-5 * abs(want) + 1e-9:
+            raise CheckFailed(f"{name}: expected {want:.6g}, got {got:.6g}")
+
+
+def check_angle_loss(fn) -> bool:
+    """``fn(logits, target) -> g_a``: logits (B, T, M, J) of the predicted joints, target
+    (B, T, M, J) = S(a_{t+1}); Eq. (AngleLoss) with its minus sign, averaged over B, T, M x J."""
+    return run_check("g_a, the joints' cross-entropy after the SMT", fn, _check_angle_loss)
+
+
+# --- g_f: the predicted attention points against the next ones, Eq. (FeatureLoss) ------------
+
+
+def _check_point_loss(fn):
+    import torch
+
+    g = torch.Generator().manual_seed(5)
+    b, t, k = 2, 6, 4
+    points = torch.rand(b, t, k, 2, generator=g)  # (B, T, K, 2) the encoder's, at t
+    predicted = torch.rand(b, t, k, 2, generator=g)  # (B, T, K, 2) predicted at t, for t+1
+    got = torch.as_tensor(fn(predicted, points))
+    if got.numel() != 1:
+        raise CheckFailed(f"expected one number (a scalar), got shape {tuple(got.shape)}")
+    got = float(got)
+    total = 0.0  # 1/K ||f^_t - f_{t+1}||^2 per (b, t), K = 2 k coordinates, one loop per pair
+    for i in range(b):
+        for s in range(t - 1):
+            total += float(((predicted[i, s] - points[i, s + 1]) ** 2).sum()) / (2 * k)
+    want = total / (b * (t - 1))
+    slips = {
+        "no shift: the prediction made at t compared with the points at t, not t+1": float(
+            ((predicted - points) ** 2).mean()
+        ),
+        "shifted the wrong way: the points at t compared with the prediction made at t+1": float(
+            ((predicted[:, 1:] - points[:, :-1]) ** 2).mean()
+        ),
+        "summed over the 2K coordinates: divide by K = 2 x points": 2 * k * want,
+    }
+    if abs(got - want) <= 1e-6 * want:
+        return
+    for slip, value in slips.items():
+        if abs(got - value) <= 1e-6 * value:
+            raise CheckFailed(f"expected {want:.6g}, got {got:.6g}: {slip}")
+    raise CheckFailed(f"expected {want:.6g}, got {got:.6g}")
+
+
+def check_point_loss(fn) -> bool:
+    """``fn(predicted_points, points) -> g_f``: both (B, T, K, 2) over whole sequences, the
+    prediction made at t for t+1 and the encoder's points at t; Eq. (FeatureLoss), the mean over
+    the pairs (t, t+1) of 1/K ||f^_t - f_{t+1}||^2."""
+    return run_check("g_f, the predicted attention points against the next", fn, _check_point_loss)
