@@ -198,3 +198,49 @@ def test_error_stub_is_not_done_yet(capsys, setup):
 
     assert not check_joint_error(stub, *setup)
     assert "not done yet" in capsys.readouterr().out
+
+
+# ---- exercise 3: one training update ---------------------------------------------------------
+
+
+def _update_slip(skip_zero=False, skip_step=False, unweighted=False, noisy_targets=False):
+    from zipdpl.losses import combined_loss
+
+    def fn(model, opt, batch, alpha, weights):
+        x, t = batch.inputs, batch.targets
+        out = model(x["image"], x["tactile"], x["joints"])
+        target = x if noisy_targets else t
+        kw = {} if unweighted else weights.as_kwargs()
+        g = combined_loss(out, target["image"], t["tactile"], t["joints_target"], alpha,
+                          smt=model.smt, **kw)  # fmt: skip
+        if not skip_zero:
+            opt.zero_grad()
+        g.total.backward()
+        if not skip_step:
+            opt.step()
+
+    return fn
+
+
+def test_update_solution_passes(capsys):
+    from zipdpl.exercises.training import check_update
+
+    assert check_update(solutions.my_update)
+    assert "[PASS]" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "slip, message",
+    [
+        (dict(skip_step=True), "no optimizer step"),
+        (dict(skip_zero=True), "opt.zero_grad()"),
+        (dict(unweighted=True), "weights were left out"),
+        (dict(noisy_targets=True), "noisy inputs"),
+    ],
+    ids=["no step", "gradients not zeroed", "unweighted", "noisy targets"],
+)
+def test_update_slips_fail_and_are_named(slip, message, capsys):
+    from zipdpl.exercises.training import check_update
+
+    assert not check_update(_update_slip(**slip))
+    assert message in capsys.readouterr().out

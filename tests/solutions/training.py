@@ -26,3 +26,26 @@ def my_joint_error(model, bounds, demo):
     predicted = bounds.unscale_joints(out.joints[0, :-1])  # (T-1, 8): made at t, for t+1
     truth = torch.as_tensor(demo["joints"][1:])  # (T-1, 8): the joints at t+1
     return (predicted - truth).abs().mean(dim=0)
+
+
+def my_update(model, opt, batch, alpha, weights):
+    """One training update: teacher forcing over the window, g, backward, one Adam step."""
+    from zipdpl.losses import combined_loss
+
+    x, t = batch.inputs, batch.targets
+    out = model(x["image"], x["tactile"], x["joints"])  # predictions for t+1, made at t
+    g = combined_loss(
+        out,
+        t["image"],
+        t["tactile"],
+        t["joints_target"],  # the labels: the commands
+        alpha,
+        smt=model.smt,
+        joints_weight=weights.joints,
+        image_weight=weights.image,
+        tactile_weight=weights.tactile,
+    )
+    opt.zero_grad()  # the last update's gradients are gone
+    g.total.backward()
+    opt.step()
+    return g

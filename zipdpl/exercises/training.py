@@ -1,4 +1,5 @@
-"""Checks for notebook 06's exercises: scaling the demos' joints, and a model's joint error.
+"""Checks for notebook 06's exercises: scaling the demos' joints, a model's joint error, and one
+training update.
 
 ``check_joint_bounds(my_joint_bounds)``: the per-channel bounds that scale the joints to [0, 1]
 (the paper's "the input data was scaled to [0, 1.0]", Sec. IV-C), as ``zipdpl.data.Bounds.fit``
@@ -18,6 +19,12 @@ radians (metres for the gripper), teacher-forced: the demo scaled with ``bounds`
 t+1 = 1 .. T-1; the result is the mean absolute error per joint, (8,). The check computes it
 itself (written out below) on the notebook's model and demo and on a small untrained model of
 variant A (no SMT, no tactility), and names the slip when the answer matches a known wrong one.
+
+``check_update(my_update)``: one training update, ``my_update(model, opt, batch, alpha,
+weights)``: the model over ``batch.inputs`` (teacher forcing), the combined loss g against
+``batch.targets`` with ``weights`` and ``alpha``, backward, one Adam step. The check runs it twice
+on a small model D beside ``zipdpl.train.update`` and names the usual slips (no step, gradients
+not zeroed, the weights or alpha left out, the noisy inputs as targets).
 """
 
 import numpy as np
@@ -240,3 +247,91 @@ def check_joint_error(fn, model, bounds, demo) -> bool:
         fn,
         lambda f: _check_joint_error(f, model, bounds, demo),
     )
+
+
+# ---- exercise 3: one training update --------------------------------------------------------
+
+
+def _update_case(seed=7):
+    """A small model D (16x16 images, 50 bins), its Adam, and two batches of random windows."""
+    from zipdpl.losses import LossWeights
+    from zipdpl.model import DeepPredictiveModel, ModelConfig
+    from zipdpl.train import Batch
+
+    torch.manual_seed(seed)
+    cfg = ModelConfig(image_size=16, bins=50, hidden=12, conv_channels=(4, 8))
+    model = DeepPredictiveModel(cfg)
+    g = torch.Generator().manual_seed(seed)
+    batches = []
+    for _ in range(2):
+        b, t = 3, 6
+        data = {
+            "image": torch.rand(b, t, 3, 16, 16, generator=g),
+            "tactile": torch.rand(b, t, 6, 4, 4, generator=g),
+            "joints": 0.3 + 0.4 * torch.rand(b, t, 8, generator=g),
+        }
+        data["joints_target"] = (data["joints"] + 0.01).clamp(0, 1)
+        noisy = {**data, "image": (data["image"] + 0.02).clamp(0, 1)}
+        items = torch.arange(b)
+        batches.append(Batch(noisy, data, items, None, None, g, (0.02, 0.0)))
+    return model, batches, 0.1, LossWeights(image=2.0, tactile=3.0, joints=50.0)
+
+
+def _params(model):
+    return torch.cat([p.detach().reshape(-1) for p in model.parameters()])
+
+
+def _check_update(fn):
+    import copy
+    import dataclasses
+
+    from zipdpl.train import update
+
+    model, batches, alpha, weights = _update_case()
+    mine, ref = copy.deepcopy(model), copy.deepcopy(model)
+    opt_mine = torch.optim.Adam(mine.parameters(), lr=1e-2)
+    opt_ref = torch.optim.Adam(ref.parameters(), lr=1e-2)
+    start = _params(model)
+    for i, batch in enumerate(batches):
+        fn(mine, opt_mine, batch, alpha, weights)
+        update(ref, opt_ref, batch, alpha, weights)
+        got, want = _params(mine), _params(ref)
+        if i == 0 and torch.equal(got, start):
+            raise CheckFailed("the weights did not change: no optimizer step (opt.step())")
+        err = float((got - want).abs().max())
+        if err <= 1e-6:
+            continue
+        if i == 1:
+            raise CheckFailed(
+                "the first update is right, the second is not: the gradients of the first were "
+                "still there (zero them before backward: opt.zero_grad())"
+            )
+        slips = {  # a known wrong loss, one update from the start
+            "g's weights were left out (multiply g_i, g_p and g_a by weights.image, "
+            "weights.tactile and weights.joints, and g_f by alpha)": dict(alpha=0.1, w=None),
+            "alpha was left out of the total (alpha x g_f)": dict(alpha=0.0, w=weights),
+            "the predictions were compared with the noisy inputs (batch.inputs), not with the "
+            "clean targets (batch.targets)": dict(alpha=alpha, w=weights, noisy=True),
+        }
+        for slip, how in slips.items():
+            other = copy.deepcopy(model)
+            opt = torch.optim.Adam(other.parameters(), lr=1e-2)
+            b = batch
+            if how.get("noisy"):  # the inputs' images as the targets
+                b = dataclasses.replace(batch, targets={**batch.targets, **batch.inputs})
+            update(other, opt, b, how["alpha"], how["w"])
+            if float((_params(other) - got).abs().max()) <= 1e-6:
+                raise CheckFailed(f"the weights differ from one Adam step on g: {slip}")
+        raise CheckFailed(
+            f"after one update the weights differ from the trainer's by up to {err:.3g}: "
+            "run the model over batch.inputs, compare with batch.targets (the joints with "
+            "targets['joints_target']), backward the weighted total g, one Adam step"
+        )
+
+
+def check_update(fn) -> bool:
+    """``fn(model, opt, batch, alpha, weights)``: one training update (``zipdpl.train.Batch``,
+    ``zipdpl.losses.LossWeights``): the model over ``batch.inputs``, the combined loss g against
+    ``batch.targets``, backward, one step of ``opt``. Compared with ``zipdpl.train.update`` over
+    two updates of a small model D."""
+    return run_check("one training update", fn, _check_update)
