@@ -63,9 +63,7 @@ def _setup(variant, settings, dataset, seed=0, window=None):
     from zipdpl.model import DeepPredictiveModel
     from zipdpl.train import TrainConfig, update_parts
 
-    tc = TrainConfig(variant=variant, **settings)
-    if window is not None:
-        tc = TrainConfig(variant=variant, window=window, **settings)
+    tc = TrainConfig(variant=variant, **settings, **({} if window is None else {"window": window}))
     torch.manual_seed(seed)
     model = DeepPredictiveModel(tc.model_config())
     opt = torch.optim.Adam(model.parameters(), lr=tc.lr, betas=tuple(tc.betas))
