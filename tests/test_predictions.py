@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from zipdpl.predictions import pool, prediction_errors, ratios
+from zipdpl.predictions import log_fields, pool, prediction_errors
 
 
 def _by_hand(pred_img, img, pred_tac, tac, span, pts, pred_pts, n):
@@ -76,7 +76,7 @@ def test_errors_equal_a_loop_over_the_pairs_with_lengths():
     assert float(got["image"]["mean"][2]) == pytest.approx(0.0, abs=1e-4)
 
 
-def test_pool_weights_each_sequence_by_its_pairs_and_ratios_divide():
+def test_pool_weights_each_sequence_by_its_pairs_and_names_the_log_fields():
     img, pred_img, tac, pred_tac, pts, pred_pts, span = _random(b=2, t=7, seed=1)
     args = (torch.tensor(img).float(), torch.tensor(tac).float(), torch.tensor(span).float())
     out = _out(pred_img, pred_tac, pts, pred_pts)
@@ -91,9 +91,12 @@ def test_pool_weights_each_sequence_by_its_pairs_and_ratios_divide():
     for m, v in pool(halves).items():
         for p, x in v.items():
             assert x == pytest.approx(pooled[m][p], rel=1e-6)
-    q = ratios(pooled)
-    assert q["image_copy"] == pytest.approx(pooled["image"]["model"] / pooled["image"]["copy"])
-    assert set(q) == {"image_copy", "image_mean", "tactile_copy", "tactile_mean", "points_copy"}
+    fields = log_fields(pooled)
+    assert fields["val_image_copy_grey"] == pytest.approx(pooled["image"]["copy"], abs=1e-5)
+    assert set(fields) == {
+        "val_image_grey", "val_image_copy_grey", "val_image_mean_grey", "val_tactile_N",
+        "val_tactile_copy_N", "val_tactile_mean_N", "val_points_px", "val_points_copy_px",
+    }  # fmt: skip
 
 
 def test_without_tactility_there_is_no_tactile_entry_and_bad_lengths_are_refused():

@@ -75,16 +75,12 @@ def _setup(variant, settings, dataset, seed=0, window=None):
 def _one_update(tc, opt, parts, gen, dataset, batch_size):
     """One update through the trainer's pipeline: the windows cut, the batch and its noise made,
     ``zipdpl.train.update``. Returns (seconds, loss terms)."""
-    from zipdpl.data import add_noise
-    from zipdpl.train import Batch, update, window_starts
+    from zipdpl.train import make_batch, update, window_starts
 
     net, forward, loss = parts
     t0 = time.perf_counter()
     items, starts = window_starts(dataset, tc.window, gen, tc.window_to_end)
-    idx, first = items[:batch_size], starts[:batch_size]
-    clean = dataset.batch(idx, first, tc.window)
-    noisy = add_noise(clean, tc.image_noise, tc.joints_noise, generator=gen)
-    batch = Batch(noisy, clean, idx, first, dataset, gen, (tc.image_noise, tc.joints_noise))
+    batch = make_batch(tc, dataset, items[:batch_size], starts[:batch_size], gen)
     lt = update(net, opt, batch, tc.schedule()(0), tc.loss_weights(), forward, loss)
     return time.perf_counter() - t0, lt.as_dict()
 
@@ -141,13 +137,11 @@ def bench_train(
             tc, opt, parts, gen = runs[name]
             times[name].append(_one_update(tc, opt, parts, gen, dataset, batch_size)[0])
     flops = update_flops(variant, dataset, batch_size, window)
-    torch.set_num_threads(threads)
     native = bf16_native()
     rates = {"float32": matmul_rate(torch.float32, threads, matmul_n)}
     rates["bfloat16"] = matmul_rate(
         torch.bfloat16, threads, matmul_n if native else min(matmul_n, 512)
     )
-    torch.set_num_threads(threads)
     base = statistics.median(times[paths[0]])
     res = {
         "variant": variant,

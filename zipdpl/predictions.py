@@ -101,12 +101,15 @@ def pool(results: list[dict]) -> dict:
     return out
 
 
-def ratios(pooled: dict) -> dict:
-    """The model's error over each baseline's: {"image_copy": model / copy, ...}."""
+def log_fields(pooled: dict, prefix: str = "val_") -> dict:
+    """``pool``'s result as the training log's fields: ``val_image_grey``, ``val_image_copy_grey``,
+    ``val_image_mean_grey``, ``val_tactile_N`` (likewise), ``val_points_px``,
+    ``val_points_copy_px``."""
+    short = {"image": "grey", "tactile": "N", "points": "px"}
     return {
-        f"{m}_{p}": v["model"] / max(v[p], 1e-12)
+        f"{prefix}{m}_{'' if p == 'model' else p + '_'}{short[m]}": round(x, 5)
         for m, v in pooled.items()
-        for p in PREDICTORS[m][1:]
+        for p, x in v.items()
     }
 
 

@@ -62,7 +62,7 @@ from zipdpl.data import LABELS, DemoDataset, add_noise, find_demos, split_demos
 from zipdpl.losses import AlphaSchedule, LossWeights, combined_loss, weigh
 from zipdpl.model import DeepPredictiveModel, ModelConfig, ModelOutput, get_variant, model_name
 from zipdpl.perf import flush_denormals, keep_freed_memory
-from zipdpl.predictions import pool, prediction_errors
+from zipdpl.predictions import log_fields, pool, prediction_errors
 from zipdpl.runlock import run_lock
 
 LOG = "log.jsonl"
@@ -271,7 +271,6 @@ def train(
 
         schedule, weights = tc.schedule(), tc.loss_weights()
         net, forward, loss = update_parts(tc, model, hooks.forward)
-        noise = (tc.image_noise, tc.joints_noise)
         bar = tqdm(
             range(start, tc.epochs), initial=start, total=tc.epochs, disable=not progress_bar
         )
@@ -289,11 +288,7 @@ def train(
             for i in range(0, len(items), tc.batch_size):
                 idx = items[i : i + tc.batch_size]
                 first = None if starts is None else starts[i : i + tc.batch_size]
-                clean = train_set.batch(idx, first, tc.window if first is not None else None)
-                noisy = add_noise(clean, *noise, generator=gen)
-                batch = Batch(
-                    _to(noisy, device), _to(clean, device), idx, first, train_set, gen, noise
-                )
+                batch = make_batch(tc, train_set, idx, first, gen, device)
                 try:
                     lt = update(net, opt, batch, alpha, weights, forward, loss)
                 except TrainingDiverged as e:
@@ -480,6 +475,16 @@ def _resume(resume, ckpt_path, log_path, record, model, opt, gen, tc) -> tuple[i
     return 0, 0.0
 
 
+def make_batch(tc: TrainConfig, dataset: DemoDataset, idx, first, gen, device="cpu") -> Batch:
+    """The trainer's batch of demos ``idx`` (windows from ticks ``first``, or whole sequences
+    where None): the clean windows as targets, with the input noise of ``tc`` drawn from ``gen``
+    as inputs. ``train`` and ``bench train`` make their batches here."""
+    noise = (tc.image_noise, tc.joints_noise)
+    clean = dataset.batch(idx, first, tc.window if first is not None else None)
+    noisy = add_noise(clean, *noise, generator=gen)
+    return Batch(_to(noisy, device), _to(clean, device), idx, first, dataset, gen, noise)
+
+
 def _to(batch: dict, device) -> dict:
     return {k: v.to(device) for k, v in batch.items()}
 
@@ -608,10 +613,7 @@ def validation_row(model, val_set: DemoDataset, alpha: float, weights: LossWeigh
     row["val_copy_mrad"] = round(1000 * float(np.mean(err["copy"][:7])), 4)
     span = val_set.bounds.tactile_hi - val_set.bounds.tactile_lo
     pred = pool([prediction_errors(o, b["image"], b["tactile"], span, val_set.motion_ticks)])
-    unit = {"image": "grey", "tactile": "N", "points": "px"}
-    for m, v in pred.items():
-        for p, x in v.items():
-            row[f"val_{m}_{'' if p == 'model' else p + '_'}{unit[m]}"] = round(x, 5)
+    row.update(log_fields(pred))
     model.train()
     return row
 

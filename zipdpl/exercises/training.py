@@ -308,7 +308,7 @@ def _check_update(fn):
             )
         slips = {  # a known wrong loss, one update from the start
             "g's weights were left out (multiply g_i, g_p and g_a by weights.image, "
-            "weights.tactile and weights.joints, and g_f by alpha)": dict(alpha=0.1, w=None),
+            "weights.tactile and weights.joints, and g_f by alpha)": dict(alpha=alpha, w=None),
             "alpha was left out of the total (alpha x g_f)": dict(alpha=0.0, w=weights),
             "the predictions were compared with the noisy inputs (batch.inputs), not with the "
             "clean targets (batch.targets)": dict(alpha=alpha, w=weights, noisy=True),
