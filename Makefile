@@ -15,12 +15,16 @@ $(STAMP): environment.txt pyproject.toml
 
 setup: $(STAMP)
 
-# Lint, format check, unit tests, and every notebook under nbval, all in the fast mode.
+# Lint, format check, unit tests, and every notebook under nbval, all in the fast mode, on every
+# core (pytest-xdist: one worker per core; a test module's tests, or a notebook's cells, stay
+# together on one worker, in order). `make test PYTEST_WORKERS=0` runs them in one process.
+PYTEST_WORKERS ?= auto
+XDIST := -n $(PYTEST_WORKERS) --dist loadscope
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
-	ZIPDPL_FAST=1 MUJOCO_GL=egl $(PY) -m pytest tests
-	ZIPDPL_FAST=1 MUJOCO_GL=egl $(PY) -m pytest --nbval-lax --nbval-cell-timeout=600 -p no:cacheprovider notebooks
+	ZIPDPL_FAST=1 MUJOCO_GL=egl $(PY) -m pytest $(XDIST) tests
+	ZIPDPL_FAST=1 MUJOCO_GL=egl $(PY) -m pytest $(XDIST) --nbval-lax --nbval-cell-timeout=600 -p no:cacheprovider notebooks
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

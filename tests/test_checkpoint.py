@@ -116,7 +116,11 @@ def test_checkpoint_names_its_model(demos, tmp_path):
     want = "D" + "".join(f"+{k}={v}" for k, v in sorted(tiny.items()))
     assert checkpoint_name(paper) == want
     # a checkpoint saved before joint_output existed held the paper's angle output
-    assert ABSENT_CONFIG == {"joint_output": "angle"}
+    assert ABSENT_CONFIG == {
+        "joint_output": "angle",
+        "tactile_output": "reading",
+        "tactile_step_range": 1.0,
+    }
     recipe = load_checkpoint(tiny_checkpoint(demos, tmp_path / "r", epochs=1))
     assert recipe["config"]["joint_output"] == "step" and checkpoint_name(recipe) == "D" + "".join(
         f"+{k}={v}" for k, v in sorted(TINY.items())
@@ -124,3 +128,6 @@ def test_checkpoint_names_its_model(demos, tmp_path):
     del recipe["config"]["joint_output"]
     assert checkpoint_name(recipe) == want
     assert model_from_checkpoint(recipe)[0].cfg.joint_output == "angle"
+    # likewise one saved before tactile_output predicted the reading itself
+    assert "tactile_output" not in load_checkpoint(SHIPPED)["config"]
+    assert model_from_checkpoint(load_checkpoint(SHIPPED))[0].cfg.tactile_output == "reading"

@@ -1,5 +1,6 @@
 """The check of notebook 02's exercise: the solution passes it, plausible wrong answers fail."""
 
+import pytest
 import torch
 from solutions import attention as solutions
 
@@ -71,3 +72,39 @@ def test_hard_argmax_fails():
         return torch.stack([(u + 0.5) / w, (v + 0.5) / h], -1).to(maps.dtype)
 
     assert not check_soft_argmax(hard)
+
+
+# --- the heatmap ----------------------------------------------------------------------------
+
+
+def test_heatmap_solution_passes(capsys):
+    from zipdpl.exercises.attention import check_heatmap
+
+    assert check_heatmap(solutions.my_heatmap)
+    assert "[PASS]" in capsys.readouterr().out
+
+
+def _slip_heatmap(points, h, w, width, exponent=None, grid=0.5, swap=False, normalise=False):
+    xs, ys = (torch.arange(w) + grid) / w, (torch.arange(h) + grid) / h
+    x, y = (points[:, 1], points[:, 0]) if swap else (points[:, 0], points[:, 1])
+    d2 = (xs[None, None] - x[:, None, None]) ** 2 + (ys[None, :, None] - y[:, None, None]) ** 2
+    maps = torch.exp(-d2 / (2 * width**2 if exponent is None else exponent(width)))
+    return maps / maps.sum((-2, -1), keepdim=True) if normalise else maps
+
+
+@pytest.mark.parametrize(
+    "slip, message",
+    [
+        (dict(exponent=lambda s: s**2), "exponent has 2 width^2"),
+        (dict(exponent=lambda s: 2 * s), "not the variance"),
+        (dict(grid=0.0), "pixel centres"),
+        (dict(swap=True), "x goes along columns"),
+        (dict(normalise=True), "peaks at 1"),
+    ],
+    ids=["no 2 in the exponent", "width as variance", "corner grid", "x and y swapped", "sum 1"],
+)
+def test_heatmap_slips_fail_and_are_named(slip, message, capsys):
+    from zipdpl.exercises.attention import check_heatmap
+
+    assert not check_heatmap(lambda p, h, w, s: _slip_heatmap(p, h, w, s, **slip))
+    assert message in capsys.readouterr().out

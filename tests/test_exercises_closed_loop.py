@@ -1,4 +1,4 @@
-"""Notebook 07's exercises: the solutions pass their checks, and plausible wrong answers fail."""
+"""Notebook 08's exercises: the solutions pass their checks, and plausible wrong answers fail."""
 
 from pathlib import Path
 
@@ -229,3 +229,45 @@ def test_summary_stub_is_not_done_yet(capsys):
 def test_rollout_check_makes_its_own_env(capsys):
     assert check_rollout(solutions.my_rollout)
     assert "[PASS]" in capsys.readouterr().out
+
+
+# --- one tick of the policy ------------------------------------------------------------------
+
+
+def test_tick_solution_passes(policy, capsys):
+    from zipdpl.exercises.closed_loop import check_tick
+
+    assert check_tick(solutions.my_tick)
+    assert "[PASS]" in capsys.readouterr().out
+
+
+def _tick_slip(carry=True, clip=True, offset=True, unscale=True):
+    import torch
+
+    def tick(model, bounds, command_offset, obs, state):
+        image = bounds.scale_image(obs["image"])[None]
+        joints = bounds.scale_joints(obs["joints"], clip=clip)[None]
+        tactile = bounds.scale_tactile(obs["tactile"], clip=clip)[None]
+        with torch.no_grad():
+            out = model.step(image, tactile, joints, state if carry else None)
+        target = bounds.unscale_joints(out.joints[0]) if unscale else out.joints[0]
+        return (target + (command_offset if offset else 0)).numpy(), out.state
+
+    return tick
+
+
+@pytest.mark.parametrize(
+    "slip, message",
+    [
+        (dict(carry=False), "state is not carried"),
+        (dict(unscale=False), "scaled units"),
+        (dict(offset=False), "command offset is missing"),
+        (dict(clip=False), "not clipped"),
+    ],
+    ids=["state not carried", "not unscaled", "no offset", "not clipped"],
+)
+def test_tick_slips_fail_and_are_named(policy, slip, message, capsys):
+    from zipdpl.exercises.closed_loop import check_tick
+
+    assert not check_tick(_tick_slip(**slip))
+    assert message in capsys.readouterr().out

@@ -111,3 +111,97 @@ def test_point_loss_slips_fail_and_are_named(slip, message, capsys):
 
     assert not check_point_loss(slip)
     assert message in capsys.readouterr().out
+
+
+# --- g_i and g_p ----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("check", ["check_image_loss", "check_tactile_loss"])
+def test_next_mse_solution_passes(check, capsys):
+    from zipdpl.exercises import losses
+
+    assert getattr(losses, check)(solutions.my_next_mse)
+    assert "[PASS]" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("check", ["check_image_loss", "check_tactile_loss"])
+@pytest.mark.parametrize(
+    "slip, message",
+    [
+        (lambda p, d: ((p - d) ** 2).mean(), "no shift"),
+        (lambda p, d: ((p[:, 1:] - d[:, :-1]) ** 2).mean(), "the wrong way"),
+        (lambda p, d: ((p[:, :-1] - d[:, 1:]) ** 2).sum((2, 3, 4)).mean(), "summed over"),
+        (lambda p, d: (p[:, :-1] - d[:, 1:]).abs().mean(), "absolute error"),
+    ],
+    ids=["no shift", "shifted the wrong way", "summed over a frame", "absolute error"],
+)
+def test_next_mse_slips_fail_and_are_named(check, slip, message, capsys):
+    from zipdpl.exercises import losses
+
+    assert not getattr(losses, check)(slip)
+    assert message in capsys.readouterr().out
+
+
+def test_the_next_mse_reference_is_zipdpls_loss():
+    """The check's loop over the pairs agrees with the package's image_loss on shifted slices."""
+    from zipdpl.exercises.losses import _reference_next_mse
+    from zipdpl.losses import image_loss
+
+    g = torch.Generator().manual_seed(1)
+    p, d = torch.rand(2, 4, 3, 8, 8, generator=g), torch.rand(2, 4, 3, 8, 8, generator=g)
+    assert _reference_next_mse(p, d) == pytest.approx(float(image_loss(p[:, :-1], d[:, 1:])), 1e-6)
+
+
+# --- g ------------------------------------------------------------------------------------------
+
+
+def test_total_loss_solution_passes(capsys):
+    from zipdpl.exercises.losses import check_total_loss
+
+    assert check_total_loss(solutions.my_total_loss)
+    assert "[PASS]" in capsys.readouterr().out
+
+
+def _total_slip(kind):
+    def total(out, image, tactile, joints, alpha, smt):
+        terms = solutions  # the solution's terms, put together wrongly
+        i = terms.my_next_mse(out.image, image)
+        f = terms.my_point_loss(out.predicted_points, out.points)
+        p = terms.my_next_mse(out.tactile, tactile) if tactile is not None else 0.0
+        if smt is not None:
+            a = terms.my_angle_loss(out.joint_logits[:, :-1], smt.encode(joints[:, 1:]))
+        else:
+            a = terms.my_next_mse(out.joint_code, joints)
+        if kind == "alpha on g_a":
+            return i + p + alpha * a + f
+        if kind == "no alpha":
+            return i + p + a + f
+        if kind == "no g_p":
+            return i + a + alpha * f
+        # no shift: every prediction against the data of its own tick
+        same = ((out.image - image) ** 2).mean() + alpha * (
+            (out.predicted_points - out.points) ** 2
+        ).mean()
+        if tactile is not None:
+            same = same + ((out.tactile - tactile) ** 2).mean()
+        if smt is not None:
+            return same + terms.my_angle_loss(out.joint_logits, smt.encode(joints))
+        return same + ((out.joint_code - joints) ** 2).mean()
+
+    return total
+
+
+@pytest.mark.parametrize(
+    "kind, message",
+    [
+        ("alpha on g_a", "alpha multiplies g_a"),
+        ("no alpha", "alpha left out"),
+        ("no g_p", "g_p left out"),
+        ("no shift", "not t+1"),
+    ],
+)
+def test_total_loss_slips_fail_and_are_named(kind, message, capsys):
+    from zipdpl.exercises.losses import check_total_loss
+
+    assert not check_total_loss(_total_slip(kind))
+    assert message in capsys.readouterr().out

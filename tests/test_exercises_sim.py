@@ -1,4 +1,4 @@
-"""Notebook 05's exercises: the solutions pass their checks, and plausible wrong answers fail."""
+"""Notebook 06's exercises: the solutions pass their checks, and plausible wrong answers fail."""
 
 import numpy as np
 import pytest

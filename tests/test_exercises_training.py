@@ -1,4 +1,4 @@
-"""Notebook 06's exercises: the solutions pass their checks, and plausible wrong answers fail."""
+"""Notebook 07's exercises: the solutions pass their checks, and plausible wrong answers fail."""
 
 from pathlib import Path
 

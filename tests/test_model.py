@@ -232,11 +232,46 @@ def test_the_step_output_follows_the_present_joints(joint_output, low, high):
         assert model(image, tactile, joints).step_origin is None
 
 
+@pytest.mark.parametrize("variant", "CDE")
+def test_the_tactile_step_output_is_the_present_reading_plus_the_decoded_change(variant):
+    """tactile_output="step": p^_{t+1} = p_t + tactile_step_range x (y - 0.5), y the decoder's
+    sigmoid, recomputed here from the model's own layers (the LSTM run by hand); the reading form
+    gives y itself; forward and step agree for both."""
+    torch.manual_seed(0)
+    for output, rng in (("step", 0.4), ("reading", 1.0)):
+        cfg = small(variant, tactile_output=output, tactile_step_range=rng)
+        model = DeepPredictiveModel(cfg).eval()
+        image, tactile, joints = inputs(cfg, seed=2)
+        with torch.no_grad():
+            out = model(image, tactile, joints)
+            x, _, _ = model.encode(image, tactile, joints)
+            h, _ = model.lstm(x)
+            z = torch.tanh(model.tactile_head(h)).reshape(B * T, -1)
+            y = model.tactile_decoder(z).reshape(B, T, 6, 4, 4).numpy().astype(np.float64)
+            p = tactile.numpy().astype(np.float64)
+            want = p + rng * (y - 0.5) if output == "step" else y
+            np.testing.assert_allclose(out.tactile.numpy(), want, atol=1e-6, rtol=0)
+            if output == "step":  # within half the range of the present reading
+                assert (out.tactile - tactile).abs().max() <= rng / 2 + 1e-6
+            last = None
+            for t in range(T):
+                last = model.step(image[:, t], tactile[:, t], joints[:, t], last and last.state)
+                torch.testing.assert_close(last.tactile, out.tactile[:, t], atol=1e-5, rtol=0)
+    with pytest.raises(ValueError, match="tactile_output='step'.*got None"):
+        DeepPredictiveModel(small(variant, tactile_output="step")).tactile_from_code(
+            torch.zeros(1, 1, 6, 4, 4), None
+        )
+
+
 def test_joint_output_is_checked():
     with pytest.raises(ValueError, match="joint_output: expected 'angle' or 'step'"):
         ModelConfig(joint_output="delta")
     with pytest.raises(ValueError, match="step_range"):
         ModelConfig(step_range=0.0)
+    with pytest.raises(ValueError, match="tactile_output: expected 'reading' or 'step'"):
+        ModelConfig(tactile_output="delta")
+    with pytest.raises(ValueError, match="tactile_step_range"):
+        ModelConfig(tactile_step_range=-1.0)
 
 
 @pytest.mark.parametrize("variant", "AD")
@@ -251,7 +286,7 @@ def test_encode_and_decode_around_the_lstm_are_forward(variant):
         full = model(image, tac, joints)
         x, points, features = model.encode(image, tac, joints)
         h, state = model.lstm(x, None)
-        parts = model.decode(h, state, points, features, joints)
+        parts = model.decode(h, state, points, features, joints, tac)
         code, logits = model.joint_code(h)
     assert x.shape[:2] == (B, T) and h.shape == (B, T, model.cfg.hidden)
     for name in ("image", "tactile", "joints", "joint_logits", "joint_code", "points"):

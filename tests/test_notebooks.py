@@ -28,8 +28,8 @@ def _outputs_text(cell) -> str:
     return "\n".join(parts)
 
 
-def test_there_are_eight_notebooks():
-    assert [p.name[:2] for p in NOTEBOOKS] == [f"{i:02d}" for i in range(1, 9)]
+def test_there_are_nine_notebooks():
+    assert [p.name[:2] for p in NOTEBOOKS] == [f"{i:02d}" for i in range(1, 10)]
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
@@ -57,5 +57,5 @@ def test_some_cells_are_compared_by_nbval():
         )
         for p in NOTEBOOKS
     }
-    for name in ("01_softmax_transformation.ipynb", "03_tactile_cnn.ipynb", "08_ablation.ipynb"):
+    for name in ("01_softmax_transformation.ipynb", "03_tactile_cnn.ipynb", "09_ablation.ipynb"):
         assert tagged[name] >= 1, f"{name}: no cell tagged {CHECKED}"

@@ -36,7 +36,7 @@ def test_shipped_checkpoint_loads_as_model_d():
     assert ck["variant"] == "D" and ck["epoch"] == DEFAULT_EPOCHS and "optimizer" not in ck
     assert len(ck["train_files"]) == 36 and sorted(ck["demo_seeds"]) == list(range(36))
     assert checkpoint_name(ck) == "D" and ck["config"]["joint_output"] == "step"
-    from zipdpl.checkpoint import ABSENT_MEANS, config_from_dict
+    from zipdpl.checkpoint import ABSENT_CONFIG, ABSENT_MEANS, config_from_dict
     from zipdpl.model import ModelConfig
 
     recipe = TrainConfig()
@@ -47,7 +47,12 @@ def test_shipped_checkpoint_loads_as_model_d():
     for k in ("lr_schedule", "burn_in", "feedback"):
         assert ck["train_config"][k] == ABSENT_MEANS[k], k
     # the model is ModelConfig's default: the recipe's D, with the step output
-    assert set(ck["config"]) == set(ModelConfig().__dict__)  # every field stored
+    # every field stored but those added after it was trained, which read as what it did
+    assert set(ModelConfig().__dict__) - set(ck["config"]) == {
+        "tactile_output",
+        "tactile_step_range",
+    }
+    assert {"tactile_output", "tactile_step_range"} <= set(ABSENT_CONFIG)
     assert config_from_dict(ck["config"]) == ModelConfig()
     res = json.loads((CK / "D.eval.json").read_text())
     assert res["scene_version"] == res["trained_scene_version"] == ck["scene_version"]

@@ -40,7 +40,7 @@ from zipdpl.model import VARIANTS, DeepPredictiveModel, ModelConfig, model_name
 
 RUN_CHECKPOINT = "checkpoint.pt"  # the file name of the latest checkpoint in a run folder
 SHIPPED = Path(__file__).resolve().parents[1] / "data" / "sample" / "checkpoints" / "D.pt"
-"""The shipped model D: what ``make demo``, ``bench`` and notebook 07 load."""
+"""The shipped model D: what ``make demo``, ``bench`` and notebook 08 load."""
 
 FORMAT = "zipdpl-checkpoint"
 REQUIRED_KEYS = ("format", "version", "variant", "config", "model", "bounds", "epoch")
@@ -52,9 +52,10 @@ def config_to_dict(cfg: ModelConfig) -> dict:
     return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(cfg).items()}
 
 
-ABSENT_CONFIG = {"joint_output": "angle"}
+ABSENT_CONFIG = {"joint_output": "angle", "tactile_output": "reading", "tactile_step_range": 1.0}
 """ModelConfig fields added after checkpoints were saved, and what a checkpoint without one did
-(before ``joint_output`` there was only the paper's angle output)."""
+(before ``joint_output`` there was only the paper's angle output; before ``tactile_output``, the
+reading itself, where ``tactile_step_range`` is not read)."""
 
 
 def config_from_dict(d: dict) -> ModelConfig:

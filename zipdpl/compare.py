@@ -5,7 +5,7 @@ per model, and Section V reads the model comparisons (B vs A, D vs C, D vs B, D 
 rates. Here every model is trained with several training seeds (``python -m zipdpl reproduce``;
 ``zipdpl.experiment.experiment`` for a variant beside model D), and the seed moves a model's rate
 much more than its trials do (docs/results.md). This module is the one place where two models are
-compared; ``reproduce`` (the orderings in docs/results.md), ``experiment`` and notebook 08 use it.
+compared; ``reproduce`` (the orderings in docs/results.md), ``experiment`` and notebook 09 use it.
 
     from zipdpl.compare import compare
     c = compare(rows_of_d, rows_of_e, "D", "E")   # rows: one per training seed, as reproduce

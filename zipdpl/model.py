@@ -69,6 +69,17 @@ class ModelConfig:
     """"cnn" (model D) or "fc" (model E): how tactile features are extracted."""
     tactile_features: int = 16
     """Size of the tactile feature vector fed to the LSTM."""
+    tactile_output: str = "reading"
+    """What the tactile decoder predicts. "reading" (the paper): the tactility at t+1 itself, the
+    decoder's sigmoid y in [0, 1]. "step" (not in the paper; as ``joint_output``): the change from
+    the present reading, p^_{t+1} = p_t + tactile_step_range x (y - 0.5). The readings change
+    little from tick to tick (copying p_t errs by about 0.015 N per taxel and axis, where a
+    scaled unit of the normal axis is 8.6 N), which the reading form must rebuild through the
+    tactile features and the LSTM every tick; docs/training.md measures both."""
+    tactile_step_range: float = 1.0
+    """With tactile_output="step": the width of the changes the decoder can express, in scaled
+    units: 1 covers changes of +-0.5 (the demos' largest per tick and taxel: 0.6 at the 99th
+    percentile, onsets of contact)."""
     joint_output: str = "step"
     """What the joint head predicts. "step" (this project's recipe, not in the paper): the step
     from the present joints, a^_{t+1} = a_t + step_range x (y - 0.5), where y in [0, 1] is what
@@ -100,6 +111,11 @@ class ModelConfig:
         if self.joint_output not in ("angle", "step"):
             raise ValueError(f"joint_output: expected 'angle' or 'step', got {self.joint_output!r}")
         check_positive_float("step_range", self.step_range)
+        if self.tactile_output not in ("reading", "step"):
+            raise ValueError(
+                f"tactile_output: expected 'reading' or 'step', got {self.tactile_output!r}"
+            )
+        check_positive_float("tactile_step_range", self.tactile_step_range)
 
     def differences(self, base: "ModelConfig | None" = None) -> dict:
         """The fields that differ from ``base`` (default: the defaults, model D), for printing a
@@ -289,7 +305,7 @@ class DeepPredictiveModel(nn.Module):
         # on CPUs without native bfloat16; TrainConfig.precision); a no-op otherwise
         with torch.autocast(x.device.type, enabled=False):
             h, state = self.lstm(x.float(), state)  # h: (B, T, hidden), over all T at once
-        return self.decode(h, state, points, features, joints)
+        return self.decode(h, state, points, features, joints, tactile)
 
     # ``encode`` and ``decode`` are the two halves of ``forward`` around the LSTM, public so that
     # a study can step the LSTM between them itself (zipdpl/research/feedback.py).
@@ -314,10 +330,11 @@ class DeepPredictiveModel(nn.Module):
         x = torch.cat(lstm_in, dim=-1)  # (B, T, 2K + M [+ D_p])
         return x, points, features
 
-    def decode(self, h, state, points, features, joints) -> ModelOutput:
+    def decode(self, h, state, points, features, joints, tactile=None) -> ModelOutput:
         """The LSTM's output h (B, T, hidden) and final ``state``, with ``encode``'s points and
         feature maps -> the predictions for t+1 (``ModelOutput``). ``joints``: the input joints
-        (B, T, M), where the step starts (joint_output="step")."""
+        (B, T, M), where the step starts (joint_output="step"); ``tactile``: the input tactility
+        (B, T, 6, 4, 4), where its change starts (tactile_output="step"; else unused)."""
         b, t = h.shape[:2]
         cfg, n, k = self.cfg, b * t, self.cfg.num_points
         s = cfg.image_size
@@ -330,7 +347,8 @@ class DeepPredictiveModel(nn.Module):
         pred_tactile = None
         if cfg.use_tactile:
             z = torch.tanh(self.tactile_head(h)).reshape(n, -1)  # (N, D_p)
-            pred_tactile = self.tactile_decoder(z).reshape(b, t, CHANNELS, ROWS, COLS)
+            y = self.tactile_decoder(z).reshape(b, t, CHANNELS, ROWS, COLS)  # in [0, 1]
+            pred_tactile = self.tactile_from_code(y, tactile)  # (B, T, 6, 4, 4)
 
         # Image prediction: heatmaps of the predicted points weight the encoder's feature maps.
         if cfg.heatmap_weighting:
@@ -364,6 +382,20 @@ class DeepPredictiveModel(nn.Module):
         if self.cfg.joint_output == "step":
             return joints + self.cfg.step_range * (code - 0.5)
         return code
+
+    def tactile_from_code(self, y, tactile):
+        """The decoder's value y (B, T, 6, 4, 4) in [0, 1] -> the predicted tactility at t+1: y
+        itself (tactile_output="reading", the paper), or, not in the paper, the change from the
+        present reading p_t: p^_{t+1} = p_t + tactile_step_range x (y - 0.5)
+        (tactile_output="step")."""
+        if self.cfg.tactile_output == "step":
+            if tactile is None:
+                raise ValueError(
+                    "tactile: tactile_output='step' predicts the change from the present reading;"
+                    " expected the input tactility, got None"
+                )
+            return tactile + self.cfg.tactile_step_range * (y - 0.5)
+        return y
 
     def joint_code(self, h):
         """LSTM output (B, T, hidden) -> the head's value y (B, T, M) in [0, 1] (the predicted

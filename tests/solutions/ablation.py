@@ -1,4 +1,4 @@
-"""Solutions to notebook 08's exercises (kept out of the notebook)."""
+"""Solutions to notebook 09's exercises (kept out of the notebook)."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""Solutions to notebook 07's exercises (kept out of the notebook)."""
+"""Solutions to notebook 08's exercises (kept out of the notebook)."""
 
 import numpy as np
 
@@ -29,3 +29,16 @@ def my_summary(rows):
             "load_mean": float(np.mean([r["load_mean"] for r in ok])) if ok else None,
         }
     return out
+
+
+def my_tick(model, bounds, command_offset, obs, state):
+    """One control tick: the observation -> the (8,) joint targets in rad and m, and the state."""
+    import torch
+
+    image = bounds.scale_image(obs["image"])[None]  # (1, 3, H, W) in [0, 1]
+    joints = bounds.scale_joints(obs["joints"], clip=True)[None]  # (1, 8), clipped to [0, 1]
+    tactile = bounds.scale_tactile(obs["tactile"], clip=True)[None]  # (1, 6, 4, 4)
+    with torch.no_grad():
+        out = model.step(image, tactile, joints, state)  # the LSTM state carried in and out
+    target = bounds.unscale_joints(out.joints[0]) + command_offset  # (8,) rad, m
+    return target.numpy(), out.state

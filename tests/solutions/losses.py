@@ -23,3 +23,22 @@ def my_point_loss(predicted_points, points):
     """Eq. (FeatureLoss): the prediction made at t against the encoder's points at t+1, the mean
     over the 2K coordinates and the pairs (t, t+1)."""
     return ((predicted_points[:, :-1] - points[:, 1:]) ** 2).mean()
+
+
+def my_next_mse(predicted, data):
+    """Eqs. (ImgLoss) and (TacLoss): the prediction made at t against the data at t+1, the mean
+    over the H x W x C elements and the pairs (t, t+1)."""
+    return ((predicted[:, :-1] - data[:, 1:]) ** 2).mean()
+
+
+def my_total_loss(out, image, tactile, joints, alpha, smt):
+    """Eq. (TotalLoss) with the paper's weights: g_i + g_p + g_a + alpha g_f, every term the
+    prediction made at t against the data at t+1."""
+    g = my_next_mse(out.image, image) + alpha * my_point_loss(out.predicted_points, out.points)
+    if tactile is not None:  # models C, D, E predict tactility too
+        g = g + my_next_mse(out.tactile, tactile)
+    if smt is not None:  # SMT: the cross-entropy against S(a_{t+1})
+        g = g + my_angle_loss(out.joint_logits[:, :-1], smt.encode(joints[:, 1:]))
+    else:  # joints as values: their mean squared error
+        g = g + my_next_mse(out.joint_code, joints)
+    return g

@@ -1,4 +1,4 @@
-"""Solutions to notebook 05's exercises (kept out of the notebook)."""
+"""Solutions to notebook 06's exercises (kept out of the notebook)."""
 
 import numpy as np
 

@@ -1,4 +1,4 @@
-"""Checks for notebook 08's exercises: how sure a success rate is, and a variant of your own.
+"""Checks for notebook 09's exercises: how sure a success rate is, and a variant of your own.
 
 ``check_standard_error(my_standard_error)``: a success rate from ``successes`` of ``trials``
 closed-loop trials, and its standard error,
@@ -10,9 +10,13 @@ The check computes it itself (written out here) for counts that catch the usual 
 instead of a fraction, ``trials - 1`` in the denominator, a missing square root.
 
 ``check_variant(my_variant, result=None)``: ``my_variant`` a ``ModelConfig``, or a function of no
-arguments that returns one, that is not one of the paper's five models A-E (a real variant), and,
-when ``result`` is given, what ``zipdpl.experiment.experiment`` returned for it: its name, its
-rows' rates in order, and model D's rows beside them with a verdict of ``zipdpl.compare``.
+arguments that returns one, that is a real variant: not one of the paper's five models A-E, and
+not one in effect either (a change the model never reads, such as the tactile features of a model
+without tactility, leaves it one of them: the check gives both the same weights and compares
+their predictions and loss on one batch). When ``result`` is given, it must be what
+``zipdpl.experiment.experiment`` returned for it: its name, its rows and model D's rows for the
+same training seeds, their counts and rates consistent, and the verdict that ``zipdpl.compare``
+gives on those rows.
 """
 
 import math
@@ -58,7 +62,52 @@ def _check_rates(row, what):
             raise CheckFailed(f"{what}: the success rate for {k!r} is {v}, not in [0, 1]")
 
 
+def _behaves_as(cfg):
+    """The name of the model A-E that ``cfg`` is in effect (the same parameters and, given the
+    same weights, the same predictions and loss on one batch), or None."""
+    import torch
+
+    from zipdpl.losses import combined_loss
+    from zipdpl.model import VARIANTS, DeepPredictiveModel
+
+    g = torch.Generator().manual_seed(0)
+    b, t, s = 2, 3, cfg.image_size
+    image = torch.rand(b, t, 3, s, s, generator=g)
+    tactile = torch.rand(b, t, 6, 4, 4, generator=g)
+    joints = 0.1 + 0.8 * torch.rand(b, t, cfg.joints, generator=g)
+
+    def run(c, weights=None):
+        torch.manual_seed(0)
+        model = DeepPredictiveModel(c).eval()
+        if weights is not None:
+            model.load_state_dict(weights)
+        tac = tactile if c.use_tactile else None
+        with torch.no_grad():
+            out = model(image, tac, joints)
+            loss = combined_loss(out, image, tac, joints, 0.1, smt=getattr(model, "smt", None))
+        return model, out, loss
+
+    mine, out, loss = run(cfg)
+    shapes = {k: v.shape for k, v in mine.state_dict().items()}
+    for name, v in VARIANTS.items():
+        if v.image_size != cfg.image_size or v.joints != cfg.joints:
+            continue
+        ref = DeepPredictiveModel(v)
+        if {k: w.shape for k, w in ref.state_dict().items()} != shapes:
+            continue
+        _, o, l = run(v, mine.state_dict())
+        same = all(
+            (getattr(o, f) is None) == (getattr(out, f) is None)
+            and (getattr(o, f) is None or torch.equal(getattr(o, f), getattr(out, f)))
+            for f in ("image", "tactile", "joints", "points", "predicted_points")
+        )
+        if same and torch.equal(l.total, loss.total):
+            return name
+    return None
+
+
 def _check_variant(cfg, result):
+    from zipdpl.compare import compare
     from zipdpl.model import VARIANTS, ModelConfig, model_name
 
     if callable(cfg) and not isinstance(cfg, ModelConfig):
@@ -68,6 +117,13 @@ def _check_variant(cfg, result):
     same = [name for name, v in VARIANTS.items() if v == cfg]
     if same:
         raise CheckFailed(f"this is model {same[0]} itself: change at least one field")
+    twin = _behaves_as(cfg)
+    if twin is not None:
+        changed = ", ".join(f"{k}={v!r}" for k, v in cfg.differences(VARIANTS[twin]).items())
+        raise CheckFailed(
+            f"this is model {twin} in effect: the model never reads what you changed ({changed}); "
+            "with the same weights it predicts the same and has the same loss"
+        )
     if result is None:
         return
     if result.get("name") != model_name(cfg):
@@ -85,8 +141,32 @@ def _check_variant(cfg, result):
         if r.get("name") != "D":
             raise CheckFailed(f"the baseline is {r.get('name')!r}, not model D")
         _check_rates(r, f"D, seed {r.get('seed')}")
+    seeds = [r.get("seed") for r in rows]
+    if sorted(seeds) != sorted(r.get("seed") for r in baseline) or len(set(seeds)) != len(seeds):
+        raise CheckFailed(
+            f"the variant's training seeds {seeds} and D's "
+            f"{[r.get('seed') for r in baseline]} differ: compare the same seeds"
+        )
+    for r in rows + baseline:
+        n, k = r.get("trials_per_state"), r.get("successes") or {}
+        if not isinstance(n, int) or n < 1 or "all" not in k:
+            raise CheckFailed(
+                f"{r.get('name')}, seed {r.get('seed')}: expected experiment's row "
+                "(trials_per_state and successes per state)"
+            )
+        if abs(k["all"] / (3 * n) - r["success"].get("all", -1)) > 1e-9:
+            raise CheckFailed(
+                f"{r.get('name')}, seed {r.get('seed')}: {k['all']} successes of {3 * n} trials, "
+                f"but a success rate of {r['success'].get('all')}"
+            )
     if not result.get("verdict"):
         raise CheckFailed("the result holds no verdict (zipdpl.compare)")
+    want = compare(rows, baseline, model_name(cfg), "D").verdict
+    if result["verdict"] != want:
+        raise CheckFailed(
+            f"the verdict {result['verdict']!r} is not the one of zipdpl.compare on these rows "
+            f"({want!r})"
+        )
 
 
 def check_variant(cfg, result=None) -> bool:

@@ -1,4 +1,16 @@
-"""Checks for notebook 07's exercises: a closed-loop trial, and the paper's Tables I and II.
+"""Checks for notebook 08's exercises: one tick of the policy, a closed-loop trial, and the
+paper's Tables I and II.
+
+``check_tick(my_tick)``: one control tick written out by the learner,
+
+    action, state = my_tick(model, bounds, command_offset, obs, state)
+
+(the observation scaled with the training set's bounds and clipped to [0, 1], ``model.step`` with
+the carried LSTM state, the predicted joints scaled back to rad and m, the command offset added),
+compared with ``zipdpl.policy.Policy.act`` over ten ticks of a sample demonstration with the
+shipped model D, one of whose joint readings lies beyond the demos' range. The slips named: the
+LSTM state not carried, the targets left in scaled units, the offset left out, the readings not
+clipped.
 
 ``check_rollout(my_rollout, env, policy)``: one closed-loop trial written out by the learner,
 
@@ -333,3 +345,99 @@ def check_summary(fn, rows=None) -> bool:
     loads over successful trials only (None without one). ``rows``: e.g. ``evaluate(...)["rows"]``,
     compared as well."""
     return run_check("Tables I and II from the trial rows", fn, lambda f: _check_summary(f, rows))
+
+
+# ---- one tick of the policy -------------------------------------------------------------------
+TICK_TICKS = 10  # ticks of the sample demo the tick check steps through
+STRAY_TICK = 6  # on this tick a joint reading lies beyond the demos' range (clipping counts)
+
+
+def _tick_observations():
+    """Ten observations of sample demo 1 (state (ii)); on ``STRAY_TICK`` joint 0 reads 0.05 rad
+    beyond the training set's upper bound, as a robot straying from the demos may."""
+    from zipdpl.data import load_demo
+    from zipdpl.experiment import SAMPLE_DEMOS
+
+    demo = load_demo(sorted(SAMPLE_DEMOS.glob("*.npz"))[1])
+    obs = [
+        {k: np.array(demo[k][t]) for k in ("image", "joints", "tactile")} for t in range(TICK_TICKS)
+    ]
+    return obs
+
+
+def _reference_ticks(policy, observations, carry=True, clip=True, offset=True, unscale=True):
+    """The actions of ``policy``'s model over ``observations``, written out step by step (the
+    arguments switch one part off each, for the slips)."""
+    import torch
+
+    b, model, state, actions = policy.bounds, policy.model, None, []
+    with torch.no_grad():
+        for obs in observations:
+            image = b.scale_image(obs["image"])[None]
+            joints = b.scale_joints(obs["joints"], clip=clip)[None]
+            tactile = b.scale_tactile(obs["tactile"], clip=clip)[None]
+            out = model.step(image, tactile, joints, state if carry else None)
+            state = out.state
+            target = b.unscale_joints(out.joints[0]) if unscale else out.joints[0]
+            actions.append((target + (policy.command_offset if offset else 0)).numpy())
+    return np.array(actions, np.float64)  # (ticks, 8)
+
+
+def _check_tick(fn):
+    import torch
+
+    from zipdpl.checkpoint import SHIPPED
+    from zipdpl.policy import Policy
+
+    policy = Policy.from_checkpoint(SHIPPED, keep_history=False)
+    observations = _tick_observations()
+    hi = np.asarray(policy.bounds.joints_hi, np.float64)
+    observations[STRAY_TICK]["joints"][0] = hi[0] + 0.05  # beyond the demos' range
+    want = np.array([policy.act(o) for o in observations], np.float64)  # zipdpl's Policy
+    if np.abs(_reference_ticks(policy, observations) - want).max() > 1e-6:
+        raise AssertionError("the written-out tick disagrees with Policy.act")
+    slips = {
+        "the LSTM state is not carried from tick to tick (pass the state step returned back in)": (
+            dict(carry=False)
+        ),
+        "the targets are in scaled units [0, 1]: scale them back with bounds.unscale_joints": (
+            dict(unscale=False)
+        ),
+        "the command offset is missing: add command_offset to the targets": dict(offset=False),
+    }
+    state = None
+    for t, obs in enumerate(observations):
+        try:
+            got = fn(policy.model, policy.bounds, policy.command_offset.clone(), dict(obs), state)
+        except ValueError as e:  # the model refuses inputs beyond [0, 1]
+            if t == STRAY_TICK and "scaled to [0, 1]" in str(e):
+                raise CheckFailed(
+                    f"tick {t}: the model refused the joints ({e}): the readings are not clipped "
+                    "to [0, 1] (scale_joints(..., clip=True)); a robot strays beyond the demos' "
+                    "range"
+                ) from None
+            raise
+        if not (isinstance(got, tuple) and len(got) == 2):
+            raise CheckFailed(f"tick {t}: expected (action, state), got {type(got).__name__}")
+        action, state = got
+        action = np.asarray(torch.as_tensor(action).detach(), np.float64).reshape(-1)
+        if action.shape != (8,):
+            raise CheckFailed(f"tick {t}: expected an action of 8 values, got {action.shape}")
+        err = np.abs(action - want[t]).max()
+        if err <= 1e-5:
+            continue
+        for slip, kw in slips.items():
+            if (
+                np.abs(action - _reference_ticks(policy, observations[: t + 1], **kw)[t]).max()
+                < 1e-5
+            ):
+                raise CheckFailed(f"tick {t}: the action differs from Policy.act's: {slip}")
+        raise CheckFailed(
+            f"tick {t}: the action differs from Policy.act's by up to {err:.3g} (rad or m)"
+        )
+
+
+def check_tick(fn) -> bool:
+    """``fn(model, bounds, command_offset, obs, state) -> (action, state)``: one tick of the
+    policy, the (8,) targets in rad and m; against ``Policy.act`` on ten ticks of a sample demo."""
+    return run_check("one tick of the policy", fn, _check_tick)

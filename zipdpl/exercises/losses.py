@@ -12,6 +12,16 @@ logits and on a sure head's (where log(softmax) underflows), and names the usual
 
 ``check_point_loss(my_point_loss)`` compares the learner's g_f(predicted_points, points) over whole
 sequences with a loop over the pairs (t, t+1), and names the slips of the shift and the mean.
+
+``check_image_loss(my_next_mse)`` and ``check_tactile_loss(my_next_mse)`` compare one function of
+the learner's, the mean squared error of a prediction made at t against the data at t+1, with
+Eqs. (ImgLoss) and (TacLoss) written out per pair: on images (B, T, 3, H, W) and on tactility
+(B, T, 6, 4, 4).
+
+``check_total_loss(my_total_loss)`` compares the learner's g, Eq. (TotalLoss), assembled from a
+model's output over whole sequences, with ``zipdpl.losses.combined_loss`` (the paper's weights, all
+1) on models D (SMT, tactility) and A (neither), and names the slips: alpha on the wrong term or
+left out, the terms at t instead of t+1, g_p left out.
 """
 
 from zipdpl.exercises import CheckFailed, run_check
@@ -152,3 +162,159 @@ def check_point_loss(fn) -> bool:
     prediction made at t for t+1 and the encoder's points at t; Eq. (FeatureLoss), the mean over
     the pairs (t, t+1) of 1/K ||f^_t - f_{t+1}||^2."""
     return run_check("g_f, the predicted attention points against the next", fn, _check_point_loss)
+
+
+# --- g_i and g_p: the mean squared errors of the predicted image and tactility ----------------
+
+
+def _reference_next_mse(pred, data):
+    """1/(H W C) ||pred_t - data_{t+1}||^2 per pair (t, t+1), one loop per pair, averaged over
+    the pairs and the batch (float64)."""
+    b, t = pred.shape[:2]
+    total = 0.0
+    for i in range(b):
+        for s in range(t - 1):
+            total += float(((pred[i, s].double() - data[i, s + 1].double()) ** 2).mean())
+    return total / (b * (t - 1))
+
+
+def _check_next_mse(fn, shape, seed):
+    import torch
+
+    g = torch.Generator().manual_seed(seed)
+    pred = torch.rand(shape, generator=g)  # (B, T, ...) predicted at t, for t+1
+    data = torch.rand(shape, generator=g)  # (B, T, ...) the data at t
+    got = torch.as_tensor(fn(pred.clone(), data.clone()))
+    if got.numel() != 1:
+        raise CheckFailed(f"expected one number (a scalar), got shape {tuple(got.shape)}")
+    got, want = float(got), _reference_next_mse(pred, data)
+    n = pred[0, 0].numel()  # H x W x C
+    slips = {
+        "no shift: the prediction made at t compared with the data at t, not t+1": float(
+            ((pred - data) ** 2).mean()
+        ),
+        "shifted the wrong way: the data at t compared with the prediction made at t+1": float(
+            ((pred[:, 1:] - data[:, :-1]) ** 2).mean()
+        ),
+        f"summed over the {n} elements of a frame: Eq. divides by H x W x C": n * want,
+        "the absolute error, not its square": float((pred[:, :-1] - data[:, 1:]).abs().mean()),
+    }
+    if abs(got - want) <= 1e-5 * want:
+        return
+    for slip, value in slips.items():
+        if abs(got - value) <= 1e-5 * value:
+            raise CheckFailed(f"expected {want:.6g}, got {got:.6g}: {slip}")
+    raise CheckFailed(f"expected {want:.6g}, got {got:.6g}")
+
+
+def check_image_loss(fn) -> bool:
+    """``fn(predicted, data) -> g_i``: both (B, T, 3, H, W) over whole sequences, the prediction
+    made at t for t+1 and the images at t; Eq. (ImgLoss), the mean over the pairs (t, t+1) of
+    1/(H W C) ||i^_{t+1} - i_{t+1}||^2."""
+    return run_check(
+        "g_i, the predicted image against the next",
+        fn,
+        lambda f: _check_next_mse(f, (2, 5, 3, 16, 16), seed=6),
+    )
+
+
+def check_tactile_loss(fn) -> bool:
+    """``fn(predicted, data) -> g_p``: both (B, T, 6, 4, 4), as ``check_image_loss``; Eq.
+    (TacLoss)."""
+    return run_check(
+        "g_p, the predicted tactility against the next",
+        fn,
+        lambda f: _check_next_mse(f, (3, 7, 6, 4, 4), seed=7),
+    )
+
+
+# --- g: the combined loss, Eq. (TotalLoss) -----------------------------------------------------
+
+
+def _total_loss_cases():
+    """(name, model, image, tactile, joints) for models D (the paper's angle output) and A."""
+    import dataclasses
+
+    import torch
+
+    from zipdpl.model import VARIANTS, DeepPredictiveModel
+
+    cases = []
+    for name in ("D", "A"):
+        cfg = dataclasses.replace(VARIANTS[name], joint_output="angle", bins=50, hidden=16)
+        torch.manual_seed(8)
+        model = DeepPredictiveModel(cfg).eval()
+        g = torch.Generator().manual_seed(9)
+        b, t = 2, 4
+        image = torch.rand(b, t, 3, 64, 64, generator=g)
+        tactile = torch.rand(b, t, 6, 4, 4, generator=g) if cfg.use_tactile else None
+        joints = 0.1 + 0.8 * torch.rand(b, t, 8, generator=g)
+        cases.append((f"model {name}", model, image, tactile, joints))
+    return cases
+
+
+def _unshifted_total(out, image, tactile, joints, alpha, smt) -> float:
+    """g with every prediction made at t compared with the data at t (the slip of no shift)."""
+    import torch.nn.functional as F
+
+    from zipdpl.losses import smt_joint_loss
+
+    total = F.mse_loss(out.image, image) + alpha * F.mse_loss(out.predicted_points, out.points)
+    if tactile is not None:
+        total = total + F.mse_loss(out.tactile, tactile)
+    if smt is not None:
+        total = total + smt_joint_loss(out.joint_logits, smt.encode(joints))
+    else:
+        total = total + F.mse_loss(out.joint_code, joints)
+    return float(total)
+
+
+def _check_total_loss(fn):
+    import torch
+
+    from zipdpl.losses import combined_loss
+
+    for alpha in (1e-4, 0.1):
+        for name, model, image, tactile, joints in _total_loss_cases():
+            smt = getattr(model, "smt", None)
+            with torch.no_grad():
+                out = model(image, tactile, joints)
+                terms = combined_loss(out, image, tactile, joints, alpha, smt=smt)
+                got = fn(out, image, tactile, joints, alpha, smt)
+            got = torch.as_tensor(got)
+            if got.numel() != 1:
+                raise CheckFailed(
+                    f"{name}: expected one number (a scalar), got shape {tuple(got.shape)}"
+                )
+            got, want = float(got), float(terms.total)
+            if abs(got - want) <= 1e-5 * want:
+                continue
+            i, a, f = float(terms.image), float(terms.joints), float(terms.points)
+            p = 0.0 if terms.tactile is None else float(terms.tactile)
+            with torch.no_grad():  # every term at t against the data at t: no shift
+                unshifted = _unshifted_total(out, image, tactile, joints, alpha, smt)
+            slips = {
+                "alpha multiplies g_a; it weights g_f": i + p + alpha * a + f,
+                "alpha left out: g_f is weighted by alpha": i + p + a + f,
+                "g_f left out: alpha g_f is part of g": i + p + a,
+                "the predictions made at t compared with the data at t, not t+1": unshifted,
+            }
+            if terms.tactile is not None:
+                slips["g_p left out: a model with tactility predicts it too"] = i + a + alpha * f
+            for slip, value in slips.items():
+                if abs(got - value) <= 1e-5 * abs(value):
+                    raise CheckFailed(
+                        f"{name}, alpha {alpha}: expected {want:.6g}, got {got:.6g}: {slip}"
+                    )
+            raise CheckFailed(
+                f"{name}, alpha {alpha}: expected {want:.6g}, got {got:.6g} (the terms: "
+                f"g_i {i:.6g}, g_p {p:.6g}, g_a {a:.6g}, g_f {f:.6g})"
+            )
+
+
+def check_total_loss(fn) -> bool:
+    """``fn(out, image, tactile, joints, alpha, smt) -> g``: ``out`` a model's output over whole
+    sequences (``model(image, tactile, joints)``), ``tactile`` None for a model without tactility,
+    ``smt`` the model's SoftmaxTransform (None without SMT); Eq. (TotalLoss) with the paper's
+    weights: g_i + g_p + g_a + alpha g_f, each the mean over the pairs (t, t+1)."""
+    return run_check("g, the combined loss (Eq. TotalLoss)", fn, _check_total_loss)

@@ -1,4 +1,4 @@
-"""Checks for notebook 05's exercises: what the fingertips tell about the puller.
+"""Checks for notebook 06's exercises: what the fingertips tell about the puller.
 
 ``check_load(my_load)``: the load on the fingertips (the paper's Table II quantity,
 ``info["load"]``) from one tactile reading (2, 4, 4, 3) alone, and from batches of readings with

@@ -1,4 +1,4 @@
-"""Checks for notebook 06's exercises: scaling the demos' joints, a model's joint error, and one
+"""Checks for notebook 07's exercises: scaling the demos' joints, a model's joint error, and one
 training update.
 
 ``check_joint_bounds(my_joint_bounds)``: the per-channel bounds that scale the joints to [0, 1]

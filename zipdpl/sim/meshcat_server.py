@@ -9,7 +9,7 @@ all that is needed it starts none:
 
 - ``start_visualizer()``: a ``meshcat.Visualizer`` connected to meshcat's own server class run
   here (``python -m zipdpl.sim.meshcat_server``) with its web server bound to 127.0.0.1; the
-  live view of notebook 07 (``MeshcatViewer``); the server ends with the process that started it,
+  live view of notebook 08 (``MeshcatViewer``); the server ends with the process that started it,
   even one killed with no chance to stop it;
 - ``static_visualizer()``: a ``meshcat.Visualizer`` whose window keeps the scene in this process,
   as meshcat's server keeps it, and writes it as one self-contained HTML page
