@@ -14,7 +14,7 @@ def _soft_argmax_on_grid(maps, temperature, xs, ys):
 
 
 def test_solution_passes(capsys):
-    assert check_soft_argmax(solutions.soft_argmax)
+    assert check_soft_argmax(solutions.my_soft_argmax)
     assert "[PASS]" in capsys.readouterr().out
 
 
@@ -28,7 +28,7 @@ def test_stub_is_not_done_yet(capsys):
 
 def test_swapped_xy_fails(capsys):
     def yx(maps, temperature):
-        return solutions.soft_argmax(maps, temperature).flip(-1)
+        return solutions.my_soft_argmax(maps, temperature).flip(-1)
 
     assert not check_soft_argmax(yx)
     assert "(y, x)" in capsys.readouterr().out
@@ -58,7 +58,7 @@ def test_linspace_grid_fails(capsys):
 
 def test_temperature_ignored_fails():
     def no_temperature(maps, temperature):
-        return solutions.soft_argmax(maps, 1.0)
+        return solutions.my_soft_argmax(maps, 1.0)
 
     assert not check_soft_argmax(no_temperature)
 

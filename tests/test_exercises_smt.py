@@ -8,8 +8,8 @@ from zipdpl.smt import SoftmaxTransform
 
 
 def test_solutions_pass(capsys):
-    assert check_encode(solutions.encode)
-    assert check_decode_expectation(solutions.decode_expectation)
+    assert check_encode(solutions.my_encode)
+    assert check_decode_expectation(solutions.my_decode_expectation)
     assert capsys.readouterr().out.count("[PASS]") == 2
 
 

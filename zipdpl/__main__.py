@@ -9,6 +9,7 @@ Commands:
   fit            a model's teacher-forced command error on the expert's trials (zipdpl/fit.py)
   reproduce      the ablation A-E: Tables I and II in docs/results.md (zipdpl/reproduce.py)
   demo           the main job: the shipped model unzips the bag in each state (zipdpl/demo.py)
+  exercises      for teachers: list, solve, strip and grade the notebooks' exercises
 
 research (measured, not adopted: docs/research-log.md; code in zipdpl/research/):
   blend          rollouts of a trained policy that the expert corrects, a DAgger round
@@ -22,7 +23,7 @@ research (measured, not adopted: docs/research-log.md; code in zipdpl/research/)
 
 import sys
 
-CORE = ("bench", "collect", "train", "evaluate", "fit", "reproduce", "demo")
+CORE = ("bench", "collect", "train", "evaluate", "fit", "reproduce", "demo", "exercises")
 RESEARCH = ("blend", "dart", "noise", "smoothing", "burn-in", "feedback", "cosine-lr")
 
 
@@ -46,6 +47,8 @@ def main(argv=None) -> int:
         from zipdpl.reproduce import main as run
     elif command == "demo":
         from zipdpl.demo import main as run
+    elif command == "exercises":
+        from zipdpl.teaching import main as run
     # --- research: measured and not adopted (zipdpl/research/) ---
     elif command == "blend":
         from zipdpl.research.blend import main as run

@@ -1,9 +1,9 @@
-"""Solution to the exercise of notebooks/02_soft_argmax_attention.ipynb (out of the notebook)."""
+"""Solutions to the exercises of notebooks/02_soft_argmax_attention.ipynb (out of the notebook)."""
 
 import torch
 
 
-def soft_argmax(maps: torch.Tensor, temperature: float) -> torch.Tensor:
+def my_soft_argmax(maps: torch.Tensor, temperature: float) -> torch.Tensor:
     """Maps (K, H, W) -> points (K, 2) as (x, y), pixel centres at (u + 0.5) / W, (v + 0.5) / H."""
     k, h, w = maps.shape
     weights = torch.softmax(maps.reshape(k, h * w) / temperature, dim=-1).reshape(k, h, w)

@@ -1,0 +1,91 @@
+"""The teacher's commands (zipdpl/teaching.py): every exercise has a solution; solved copies pass
+every check when run, stripped copies are the committed stubs and pass none; the grades are
+read from the checks' own lines."""
+
+import json
+import shutil
+
+import nbformat
+import pytest
+
+from zipdpl import teaching
+from zipdpl.__main__ import main
+
+QUICK = ("01_softmax_transformation.ipynb", "05_the_model_assembled.ipynb")  # seconds each
+
+
+def test_every_exercise_has_a_solution_and_every_notebook_an_exercise():
+    found = teaching.solutions()
+    per_notebook = {}
+    for path in teaching._notebooks(teaching.NOTEBOOKS):
+        nb = nbformat.read(str(path), as_version=4)
+        names = [n for _, n in teaching.exercise_cells(nb)]
+        per_notebook[path.name] = names
+        for name in names:
+            assert name in found, f"{path.name}: {name} has no solution in tests/solutions"
+    assert all(per_notebook.values()), per_notebook  # every notebook has an exercise
+    assert sum(map(len, per_notebook.values())) >= 22
+
+
+def test_strip_gives_back_the_committed_stubs(tmp_path):
+    teaching.transform(
+        teaching.NOTEBOOKS,
+        tmp_path / "solved",
+        lambda nb: teaching.solve_notebook(nb, teaching.solutions()),
+    )
+    teaching.transform(tmp_path / "solved", tmp_path / "class", teaching.strip_notebook)
+    for path in teaching._notebooks(teaching.NOTEBOOKS):
+        committed = nbformat.read(str(path), as_version=4)
+        solved = nbformat.read(str(tmp_path / "solved" / path.name), as_version=4)
+        stripped = nbformat.read(str(tmp_path / "class" / path.name), as_version=4)
+        for i, name in teaching.exercise_cells(committed):
+            assert teaching.STUB in committed.cells[i].source
+            assert teaching.STUB not in solved.cells[i].source, (path.name, name)
+            assert f"def {name}(" in solved.cells[i].source
+            assert stripped.cells[i].source == committed.cells[i].source, (path.name, name)
+        assert all(not c.get("outputs") for c in stripped.cells if c.cell_type == "code")
+        assert len(stripped.cells) == len(committed.cells)
+
+
+def test_solved_copies_pass_and_stubs_are_not_done(tmp_path, capsys):
+    for name in QUICK:
+        shutil.copy(teaching.NOTEBOOKS / name, tmp_path / name)
+    solved = tmp_path / "solved"
+    assert main(["exercises", "solve", str(solved), "--notebooks", str(tmp_path)]) == 0
+    assert main(["exercises", "grade", str(solved)]) == 0
+    res = {r["notebook"]: r for r in json.loads((solved / "grades.json").read_text())}
+    assert set(res) == set(QUICK)
+    for r in res.values():
+        assert r["pass"] == r["exercises"] >= 2 and r["fail"] == r["not done"] == 0, r
+        assert r["error"] is None
+    assert main(["exercises", "grade", str(tmp_path)]) == 0  # the committed stubs
+    stubs = {r["notebook"]: r for r in json.loads((tmp_path / "grades.json").read_text())}
+    for r in stubs.values():
+        assert r["not done"] == r["exercises"] and r["pass"] == 0, r
+    md = (tmp_path / "grades.md").read_text()
+    assert "| 05_the_model_assembled.ipynb | 0 | 0 | 2 |" in md
+    out = capsys.readouterr().out
+    assert "01_softmax_transformation.ipynb: 2 passed, 0 failed, 0 not done" in out
+
+
+def test_a_wrong_answer_is_graded_as_failed(tmp_path):
+    name = QUICK[1]
+    nb = nbformat.read(str(teaching.NOTEBOOKS / name), as_version=4)
+    teaching.solve_notebook(nb, teaching.solutions())
+    i, _ = teaching.exercise_cells(nb)[0]  # my_lstm_input, with the joints first
+    nb.cells[i].source = nb.cells[i].source.replace(
+        "parts = [points.reshape(b, t, -1), joints]", "parts = [joints, points.reshape(b, t, -1)]"
+    )
+    nbformat.write(nb, str(tmp_path / name))
+    (r,) = teaching.grade(tmp_path)
+    assert r["pass"] == 1 and r["fail"] == 1, r
+    (fail,) = [c for c in r["checks"] if c["status"] == "fail"]
+    assert "the joints first" in fail["detail"]
+
+
+def test_bad_folders_are_named(tmp_path, capsys):
+    assert main(["exercises", "grade", str(tmp_path)]) == 2
+    assert "no notebooks" in capsys.readouterr().err
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("def my_nothing():\n    pass")])
+    with pytest.raises(ValueError, match="my_nothing: no solution"):
+        teaching.solve_notebook(nb, teaching.solutions())
