@@ -2,6 +2,8 @@
 every check when run, stripped copies are the committed stubs and pass none; the grades are
 read from the checks' own lines."""
 
+import ast
+import builtins
 import json
 import shutil
 
@@ -89,3 +91,43 @@ def test_bad_folders_are_named(tmp_path, capsys):
     nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("def my_nothing():\n    pass")])
     with pytest.raises(ValueError, match="my_nothing: no solution"):
         teaching.solve_notebook(nb, teaching.solutions())
+
+
+def _bound(tree) -> set:
+    """Names a piece of code binds: imports, functions, classes, assignments, loop targets."""
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import | ast.ImportFrom):
+            names |= {(a.asname or a.name).split(".")[0] for a in node.names}
+        elif isinstance(node, ast.FunctionDef | ast.ClassDef):
+            names.add(node.name)
+            if isinstance(node, ast.FunctionDef):
+                args = node.args
+                names |= {a.arg for a in args.args + args.kwonlyargs + args.posonlyargs}
+                names |= {a.arg for a in (args.vararg, args.kwarg) if a is not None}
+        elif isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store):
+            names.add(node.id)
+        elif isinstance(node, ast.arg):
+            names.add(node.arg)
+    return names
+
+
+def test_each_solution_needs_only_what_its_notebook_has_defined():
+    """A solved copy runs: every name a solution reads is a builtin, bound in the solution itself
+    (its arguments, locals, its own imports), or bound by the notebook's cells up to its own (an
+    import the notebook lacks made 09's solved copy fail once)."""
+    found = teaching.solutions()
+    for path in teaching._notebooks(teaching.NOTEBOOKS):
+        nb = nbformat.read(str(path), as_version=4)
+        for i, name in teaching.exercise_cells(nb):
+            before = set()
+            for cell in nb.cells[:i]:
+                if cell.cell_type == "code":
+                    try:
+                        before |= _bound(ast.parse(cell.source))
+                    except SyntaxError:  # IPython syntax: no names the solutions need
+                        pass
+            tree = ast.parse(found[name])
+            reads = {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)}
+            missing = reads - _bound(tree) - before - set(dir(builtins)) - {name}
+            assert not missing, f"{path.name}: {name} reads {sorted(missing)}, never bound there"

@@ -1,11 +1,11 @@
 """Solutions to notebook 09's exercises (kept out of the notebook)."""
 
-import math
-
 from zipdpl.model import ModelConfig
 
 
 def my_standard_error(successes, trials):
+    import math  # the notebook does not import it: a solution brings what it needs
+
     rate = successes / trials
     return rate, math.sqrt(rate * (1 - rate) / trials)
 
