@@ -108,3 +108,15 @@ def test_heatmap_slips_fail_and_are_named(slip, message, capsys):
 
     assert not check_heatmap(lambda p, h, w, s: _slip_heatmap(p, h, w, s, **slip))
     assert message in capsys.readouterr().out
+
+
+def test_the_heatmap_reference_is_zipdpls_heatmap():
+    """The check's pixel-by-pixel Gaussian agrees with zipdpl.attention.heatmap (two
+    computations), so a learner who matches one matches the other."""
+    from zipdpl.attention import heatmap
+    from zipdpl.exercises.attention import HEATMAP_CASES, _reference_heatmap
+
+    for points, h, w in HEATMAP_CASES:
+        for width in (0.05, 0.15, 0.3):
+            mine = heatmap(points[None].double(), (h, w), width)[0]
+            assert (mine - _reference_heatmap(points, h, w, width)).abs().max() < 1e-12

@@ -271,3 +271,17 @@ def test_tick_slips_fail_and_are_named(policy, slip, message, capsys):
 
     assert not check_tick(_tick_slip(**slip))
     assert message in capsys.readouterr().out
+
+
+def test_the_written_out_tick_is_policy_act(policy):
+    """The slips are told apart by a tick written out in the check; with nothing switched off it
+    is Policy.act itself (on the check's observations, the stray reading included)."""
+    import numpy as np
+
+    from zipdpl.exercises.closed_loop import STRAY_TICK, _reference_ticks, _tick_observations
+
+    observations = _tick_observations()
+    observations[STRAY_TICK]["joints"][0] = float(policy.bounds.joints_hi[0]) + 0.05
+    policy.reset()
+    want = np.array([policy.act(o) for o in observations], np.float64)
+    assert np.abs(_reference_ticks(policy, observations) - want).max() < 1e-6

@@ -71,9 +71,8 @@ def test_image_decoding_slips_fail_and_are_named(model, fn, message, capsys):
 
 
 def test_the_current_points_slip_is_named(model, capsys):
-    """Heatmaps at the encoder's points of t: the learner would need them; the check passes the
-    predicted ones, so a learner who recomputes the current points from the image cannot, but one
-    who reads them off a forward pass of the same batch can: emulate it with the model's encode."""
+    """Heatmaps at the encoder's points of t instead of the predicted ones: the check's batch
+    (its seed) read through model.encode gives the learner's slip those points."""
     from zipdpl.exercises.model import _inputs
 
     image, tactile, joints = _inputs(model, seed=13)

@@ -73,12 +73,6 @@ def _source(cell) -> str:
     return s if isinstance(s, str) else "".join(s)
 
 
-def _set_source(cell, text: str) -> None:
-    cell["source"] = text
-    if cell["cell_type"] == "code":
-        cell["outputs"], cell["execution_count"] = [], None
-
-
 def _functions(text: str) -> list[ast.FunctionDef]:
     return [n for n in ast.parse(text).body if isinstance(n, ast.FunctionDef)]
 
@@ -95,7 +89,7 @@ def _rewrite_exercises(nb, body_for) -> int:
         for node in reversed(_functions(text)):
             if node.name == name:
                 lines[node.body[0].lineno - 1 : node.end_lineno] = body_for(name, node)
-        _set_source(cell, "\n".join(lines))
+        cell["source"] = "\n".join(lines)
         n += 1
     for cell in nb["cells"]:
         if cell["cell_type"] == "code":

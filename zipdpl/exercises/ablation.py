@@ -76,26 +76,28 @@ def _behaves_as(cfg):
     tactile = torch.rand(b, t, 6, 4, 4, generator=g)
     joints = 0.1 + 0.8 * torch.rand(b, t, cfg.joints, generator=g)
 
-    def run(c, weights=None):
-        torch.manual_seed(0)
-        model = DeepPredictiveModel(c).eval()
-        if weights is not None:
-            model.load_state_dict(weights)
-        tac = tactile if c.use_tactile else None
+    def run(model):
+        model.eval()
+        tac = tactile if model.cfg.use_tactile else None
         with torch.no_grad():
             out = model(image, tac, joints)
-            loss = combined_loss(out, image, tac, joints, 0.1, smt=getattr(model, "smt", None))
-        return model, out, loss
+            smt = getattr(model, "smt", None)
+            loss = combined_loss(out, image, tac, joints, 0.1, smt=smt)
+        return out, loss
 
-    mine, out, loss = run(cfg)
-    shapes = {k: v.shape for k, v in mine.state_dict().items()}
+    torch.manual_seed(0)
+    mine = DeepPredictiveModel(cfg)
+    out, loss = run(mine)
+    weights = mine.state_dict()
+    shapes = {k: v.shape for k, v in weights.items()}
     for name, v in VARIANTS.items():
         if v.image_size != cfg.image_size or v.joints != cfg.joints:
             continue
         ref = DeepPredictiveModel(v)
         if {k: w.shape for k, w in ref.state_dict().items()} != shapes:
             continue
-        _, o, l = run(v, mine.state_dict())
+        ref.load_state_dict(weights)  # the same weights: only what the configs read differs
+        o, l = run(ref)
         same = all(
             (getattr(o, f) is None) == (getattr(out, f) is None)
             and (getattr(o, f) is None or torch.equal(getattr(o, f), getattr(out, f)))

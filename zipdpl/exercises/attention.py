@@ -120,27 +120,25 @@ def _heatmap_slips(points, h, w, width) -> dict:
     }
 
 
+HEATMAP_CASES = [  # (points (K, 2), H, W): on pixel centres, between them, at the border
+    (torch.tensor([[8.5 / 16, 3.5 / 16], [0.3, 0.71], [0.0, 1.0]]), 16, 16),
+    (torch.tensor([[0.2, 0.8], [0.95, 0.05]]), 6, 10),
+]
+
+
 def check_heatmap(fn) -> bool:
     """Check ``fn(points, h, w, width)``: points (K, 2) as (x, y) in [0, 1] -> (K, H, W) Gaussians
     exp(-d^2 / (2 width^2)) on the pixel centres, d in image units.
 
     Graded on: points on pixel centres, between them and at the border; square 16 x 16 and
     non-square 6 x 10 maps; widths 0.05, 0.15 and 0.3; agreement with the Gaussian computed pixel
-    by pixel to 1e-6, and ``zipdpl.attention.heatmap`` gives the same.
+    by pixel to 1e-6 (a test checks that ``zipdpl.attention.heatmap`` gives the same).
     """
-    from zipdpl.attention import heatmap
-
-    cases = [
-        (torch.tensor([[8.5 / 16, 3.5 / 16], [0.3, 0.71], [0.0, 1.0]]), 16, 16),
-        (torch.tensor([[0.2, 0.8], [0.95, 0.05]]), 6, 10),
-    ]
 
     def body(fn):
-        for points, h, w in cases:
+        for points, h, w in HEATMAP_CASES:
             for width in (0.05, 0.15, 0.3):
                 want = _reference_heatmap(points, h, w, width)
-                if (heatmap(points[None].double(), (h, w), width)[0] - want).abs().max() > 1e-9:
-                    raise AssertionError("zipdpl.attention.heatmap disagrees with the equation")
                 got = fn(points.clone(), h, w, width)
                 if not isinstance(got, torch.Tensor):
                     raise CheckFailed(f"expected a torch.Tensor, got {type(got).__name__}")

@@ -30,6 +30,18 @@ from zipdpl.losses import AlphaSchedule
 EDGES = (0, 1, 99, 100, 101, 199, 200, 500, 899, 900, 999, 1000, 1001, 5000, 10000)
 
 
+def _judge(got, want, slips: dict, rtol: float, where: str = "", detail: str = "") -> None:
+    """Return if ``got`` is ``want`` within ``rtol``; else raise CheckFailed naming the first slip
+    of ``slips`` ({what went wrong: the value it gives}) that ``got`` matches, or, where none
+    does, with ``detail``."""
+    if abs(got - want) <= rtol * abs(want):
+        return
+    for slip, value in slips.items():
+        if abs(got - value) <= rtol * abs(value):
+            raise CheckFailed(f"{where}expected {want:.6g}, got {got:.6g}: {slip}")
+    raise CheckFailed(f"{where}expected {want:.6g}, got {got:.6g}{detail}")
+
+
 def _check_alpha_schedule(fn):
     schedule = AlphaSchedule()
     epochs = list(EDGES) + [e for e in range(1201) if e not in EDGES]
@@ -149,12 +161,7 @@ def _check_point_loss(fn):
         ),
         "summed over the 2K coordinates: divide by K = 2 x points": 2 * k * want,
     }
-    if abs(got - want) <= 1e-6 * want:
-        return
-    for slip, value in slips.items():
-        if abs(got - value) <= 1e-6 * value:
-            raise CheckFailed(f"expected {want:.6g}, got {got:.6g}: {slip}")
-    raise CheckFailed(f"expected {want:.6g}, got {got:.6g}")
+    _judge(got, want, slips, rtol=1e-6)
 
 
 def check_point_loss(fn) -> bool:
@@ -199,12 +206,7 @@ def _check_next_mse(fn, shape, seed):
         f"summed over the {n} elements of a frame: Eq. divides by H x W x C": n * want,
         "the absolute error, not its square": float((pred[:, :-1] - data[:, 1:]).abs().mean()),
     }
-    if abs(got - want) <= 1e-5 * want:
-        return
-    for slip, value in slips.items():
-        if abs(got - value) <= 1e-5 * value:
-            raise CheckFailed(f"expected {want:.6g}, got {got:.6g}: {slip}")
-    raise CheckFailed(f"expected {want:.6g}, got {got:.6g}")
+    _judge(got, want, slips, rtol=1e-5)
 
 
 def check_image_loss(fn) -> bool:
@@ -287,8 +289,6 @@ def _check_total_loss(fn):
                     f"{name}: expected one number (a scalar), got shape {tuple(got.shape)}"
                 )
             got, want = float(got), float(terms.total)
-            if abs(got - want) <= 1e-5 * want:
-                continue
             i, a, f = float(terms.image), float(terms.joints), float(terms.points)
             p = 0.0 if terms.tactile is None else float(terms.tactile)
             with torch.no_grad():  # every term at t against the data at t: no shift
@@ -301,15 +301,8 @@ def _check_total_loss(fn):
             }
             if terms.tactile is not None:
                 slips["g_p left out: a model with tactility predicts it too"] = i + a + alpha * f
-            for slip, value in slips.items():
-                if abs(got - value) <= 1e-5 * abs(value):
-                    raise CheckFailed(
-                        f"{name}, alpha {alpha}: expected {want:.6g}, got {got:.6g}: {slip}"
-                    )
-            raise CheckFailed(
-                f"{name}, alpha {alpha}: expected {want:.6g}, got {got:.6g} (the terms: "
-                f"g_i {i:.6g}, g_p {p:.6g}, g_a {a:.6g}, g_f {f:.6g})"
-            )
+            terms_text = f" (the terms: g_i {i:.6g}, g_p {p:.6g}, g_a {a:.6g}, g_f {f:.6g})"
+            _judge(got, want, slips, 1e-5, f"{name}, alpha {alpha}: ", terms_text)
 
 
 def check_total_loss(fn) -> bool:
