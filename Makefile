@@ -35,9 +35,10 @@ format: $(STAMP)
 	$(VENV)/bin/ruff format .
 
 # JupyterLab, listening on 127.0.0.1 only, opened on notebooks/. It serves the whole repository,
-# so that the notebooks can show the recordings they write under out/.
+# so that the notebooks can show the recordings they write under out/ (zipdpl/lab.py; the browser
+# test starts the same command line).
 lab: $(STAMP)
-	$(VENV)/bin/jupyter lab --ip=127.0.0.1 --ServerApp.root_dir=. --ServerApp.default_url=/lab/tree/notebooks
+	$(PY) -m zipdpl.lab
 
 # Every speed figure of docs/performance.md, measured on this machine (a few minutes).
 bench: $(STAMP)

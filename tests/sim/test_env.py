@@ -199,3 +199,79 @@ def test_render_views(env):
     assert small.dtype == np.uint8 and small.std() > 5  # not a blank frame
     with pytest.raises(ValueError, match="camera"):
         env.render_view("top", 64)
+
+
+# ---- constants set by hand: reset(options={"case": {...}}) ----------------------------------
+def test_a_set_case_changes_only_what_it_names(env):
+    env.reset(seed=3, options={"bag_state": "ii"})
+    drawn = env.case.as_dict()
+    env.reset(seed=3, options={"bag_state": "ii", "case": {"f0": 5, "friction": 0.4}})
+    got = env.case.as_dict()
+    assert got["f0"] == 5.0 and got["friction"] == 0.4
+    assert {k: v for k, v in got.items() if k not in ("f0", "friction")} == {
+        k: v for k, v in drawn.items() if k not in ("f0", "friction")
+    }  # the seed still fixes the placement, the puller's angle, the bend, mu_b and mu_t
+    # and the physics reads them: MuJoCo's friction of the tab and the pads, the zipper's law
+    assert env.model.geom_friction[env.tab_geom, 0] == 0.4
+    np.testing.assert_array_equal(env.model.geom_friction[env.taxel_geoms, 0], 0.4)
+    assert env.zipper.params.f0 == 5.0 and env.zipper.params.mu_b == drawn["mu_b"]
+
+
+def test_the_resistance_is_felt_and_too_little_friction_drops_the_puller(env):
+    from zipdpl.sim.expert import ScriptedExpert
+    from zipdpl.sim.rollout import run_episode
+
+    def trial(**case):
+        return run_episode(env, ScriptedExpert(env), 0, "i", max_ticks=80, case=case)
+
+    low, high = trial(f0=1.0), trial(f0=3.0)
+    # the zipper's law R = F0 + ...: 2 N more aligned resistance, about 2 N more load on the
+    # pads while the slider runs (measured 2.8 N over a whole trial: the binding terms grow too)
+    assert 1.5 < high["load_mean"] - low["load_mean"] < 4.0
+    assert not low["dropped"] and not high["dropped"]
+    # the grip holds the puller by friction: at mu = 0.05 the pads slip off it at once
+    slip = trial(friction=0.05)
+    assert slip["dropped"] and slip["ticks"] < 40
+
+
+@pytest.mark.parametrize(
+    "case, match",
+    [
+        ({"f0": -1.0}, r"f0 must be a finite number >= 0.001, got -1.0"),
+        ({"friction": float("nan")}, "friction must be a finite number"),
+        ({"f0": True}, "f0 must be a finite number"),
+        ({"f0": "3"}, "f0 must be a finite number"),
+        ({"puller": 1.0}, r"unknown constants \['puller'\]; settable are"),
+        (3.0, "case: expected a dict"),
+    ],
+)
+def test_a_bad_case_is_refused_by_name(env, case, match):
+    with pytest.raises(ValueError, match=match):
+        env.reset(seed=0, options={"bag_state": "i", "case": case})
+
+
+def test_another_thread_renders_the_same_picture():
+    """A widget's callback in JupyterLab runs in another thread than the cells (ipykernel 7): a
+    trial started there must render, as the cells' trials do (it failed with EGL_BAD_ACCESS)."""
+    import threading
+
+    env = UnzipEnv()
+    here, there = [env.reset(seed=4, options={"bag_state": "ii"})[0]["image"]], []
+
+    def elsewhere():
+        try:
+            there.append(env.reset(seed=4, options={"bag_state": "ii"})[0]["image"])
+            there.append(env.render_view("birdseye", 32))
+        except Exception as e:  # noqa: BLE001 - handed to the main thread to fail there
+            there.append(e)
+
+    for _ in range(2):  # two threads in turn: the second finds the first's renderer free
+        t = threading.Thread(target=elsewhere)
+        t.start()
+        t.join()
+    assert not [x for x in there if isinstance(x, Exception)], there
+    np.testing.assert_array_equal(there[0], here[0])
+    np.testing.assert_array_equal(there[2], here[0])
+    here.append(env.render_view("birdseye", 32))  # and the main thread still draws
+    np.testing.assert_array_equal(there[1], here[1])
+    env.close()

@@ -12,8 +12,13 @@ Within every state each reset also draws the bag's placement (+-3 mm along the t
 height, +-3 deg of yaw), a slight bend (<= 3 mm, invisible), the puller's angle within its range,
 the zipper's resistance constants and the pad-puller friction, so that 30 seeds are 30 different
 cases.
+
+A learner can set the zipper's resistance constants and the friction by hand instead
+(``UnzipEnv.reset(options={"case": {"f0": 5.0, "friction": 0.6}})``, ``with_case``): the rest of
+the case is still drawn from the seed, so one seed with another resistance is the same bag.
 """
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -52,6 +57,34 @@ class BagCase:
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+
+# The physical constants a reset may be given by hand (``with_case``), with the smallest value each
+# may take: the teeth's aligned resistance must be positive (zipper.py's jam test divides by it),
+# the friction of the pads must be positive (MuJoCo's sliding friction), the coefficients >= 0.
+SETTABLE = {"f0": 1e-3, "mu_b": 0.0, "mu_t": 0.0, "friction": 1e-3}
+
+
+def with_case(case: BagCase, overrides: dict) -> BagCase:
+    """``case`` with the physical constants in ``overrides`` (names of ``SETTABLE``) replaced;
+    unknown names and values that are not finite numbers at or above their minimum are refused."""
+    if not isinstance(overrides, dict):
+        raise ValueError(
+            f"case: expected a dict such as {{'f0': 4.0, 'friction': 0.8}}, got "
+            f"{type(overrides).__name__} {overrides!r}"
+        )
+    unknown = sorted(set(overrides) - set(SETTABLE))
+    if unknown:
+        raise ValueError(f"case: unknown constants {unknown}; settable are {sorted(SETTABLE)}")
+    fields = case.as_dict()
+    for name, value in overrides.items():
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        if not ok or not math.isfinite(value) or value < SETTABLE[name]:
+            raise ValueError(
+                f"case: {name} must be a finite number >= {SETTABLE[name]:g}, got {value!r}"
+            )
+        fields[name] = float(value)
+    return BagCase(**fields)
 
 
 def check_bag_state(bag_state) -> str:

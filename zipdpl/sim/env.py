@@ -23,13 +23,21 @@ bag_state, plus the privileged state that the scripted expert uses (slider_s, pu
 Same seed and same actions give identical observations. Bad input raises ValueError naming it.
 """
 
+import sys
+import threading
 from pathlib import Path
 
 import gymnasium as gym
 import mujoco
 import numpy as np
 
-from zipdpl.sim.bag_states import BAG_STATES, BagCase, check_bag_state, sample_case
+from zipdpl.sim.bag_states import (
+    BAG_STATES,
+    BagCase,
+    check_bag_state,
+    sample_case,
+    with_case,
+)
 from zipdpl.sim.tactile import TactileSensor
 from zipdpl.sim.zipper import S_START, TeethPath, Zipper, ZipperParams
 
@@ -119,7 +127,11 @@ class UnzipEnv(gym.Env):
         self.zipper = Zipper(m)
         self.sensor = TactileSensor(m)
         self.image_size = image_size
+        # renderers by (H, W): those of the main thread, and those of any other thread (a
+        # widget's callback in Jupyter: ``_release_egl_context``)
         self._renderers: dict = {}
+        self._renderers_elsewhere: dict = {}
+        self._render_lock = threading.Lock()  # one thread at a time draws
         self.action_space = gym.spaces.Box(
             low=np.append(self.arm_lo, 0.0).astype(np.float32),
             high=np.append(self.arm_hi, GRIPPER_STROKE).astype(np.float32),
@@ -145,7 +157,10 @@ class UnzipEnv(gym.Env):
 
     # ---- reset -----------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        """New trial; ``options={"bag_state": "i" | "ii" | "iii"}`` (default: drawn at random)."""
+        """New trial; ``options={"bag_state": "i" | "ii" | "iii"}`` (default: drawn at random), and
+        ``"case": {"f0": ..., "friction": ...}`` to set the zipper's resistance constants or the
+        pads' friction by hand (``bag_states.with_case``; the rest of the case still comes from
+        the seed)."""
         if options is not None and not isinstance(options, dict):
             raise ValueError(
                 f"options: expected a dict such as {{'bag_state': 'ii'}} or None, got "
@@ -153,16 +168,19 @@ class UnzipEnv(gym.Env):
             )
         super().reset(seed=seed)
         options = dict(options or {})
-        unknown = set(options) - {"bag_state"}
+        unknown = set(options) - {"bag_state", "case"}
         if unknown:
             raise ValueError(
-                f"unknown reset options {sorted(unknown)}: only 'bag_state' is accepted"
+                f"unknown reset options {sorted(unknown)}: only 'bag_state' and 'case' are accepted"
             )
         state = options.get("bag_state")
         if state is None:
             state = BAG_STATES[int(self.np_random.integers(len(BAG_STATES)))]
         check_bag_state(state)
-        self.case = case = sample_case(state, self.np_random)
+        case = sample_case(state, self.np_random)  # drawn whole first: the seed fixes the rest
+        if options.get("case") is not None:
+            case = with_case(case, options["case"])
+        self.case = case
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         m.geom_friction[self.tab_geom, 0] = case.friction
@@ -313,23 +331,53 @@ class UnzipEnv(gym.Env):
             raise ValueError(f"unknown camera {camera!r}: use 'wrist' or 'birdseye'")
         h, w = (size, size) if np.isscalar(size) else tuple(size)
         key = (int(h), int(w))
-        if key not in self._renderers:
-            try:
-                self._renderers[key] = mujoco.Renderer(self.model, height=key[0], width=key[1])
-            except mujoco.FatalError as e:
-                raise RuntimeError(
-                    f"cannot render offscreen ({e}). MUJOCO_GL must be set before mujoco is first "
-                    "imported: import zipdpl.sim before mujoco, or export MUJOCO_GL=egl"
-                ) from e
-        rnd = self._renderers[key]
-        rnd.update_scene(self.data, camera=camera)
-        return rnd.render().copy()
+        main = threading.current_thread() is threading.main_thread()
+        with self._render_lock:
+            renderers = self._renderers if main else self._renderers_elsewhere
+            if key not in renderers:
+                try:
+                    renderers[key] = mujoco.Renderer(self.model, height=key[0], width=key[1])
+                except mujoco.FatalError as e:
+                    raise RuntimeError(
+                        f"cannot render offscreen ({e}). MUJOCO_GL must be set before mujoco is "
+                        "first imported: import zipdpl.sim before mujoco, or export MUJOCO_GL=egl"
+                    ) from e
+            rnd = renderers[key]
+            rnd.update_scene(self.data, camera=camera)
+            image = rnd.render().copy()
+            if not main:
+                _release_egl_context()
+        return image
 
     def render(self):
         """Gymnasium render: the bird's-eye view, 240 x 320."""
         return self.render_view("birdseye", (240, 320))
 
     def close(self):
-        for r in self._renderers.values():
-            r.close()
-        self._renderers.clear()
+        with self._render_lock:
+            # the main thread's contexts stay current there: only that thread can free them
+            main = threading.current_thread() is threading.main_thread()
+            for r in self._renderers_elsewhere.values():
+                r.close()
+                _release_egl_context()
+            self._renderers_elsewhere.clear()
+            if main:
+                for r in self._renderers.values():
+                    r.close()
+                self._renderers.clear()
+
+
+def _release_egl_context() -> None:
+    """Leave no EGL context current in this thread. A GL context is current in one thread at a
+    time, and MuJoCo's renderer leaves it current where it last drew. A widget's callback in
+    Jupyter runs in another thread than the notebook's cells (ipykernel 7): with the cells'
+    renderer its first picture failed with EGL_BAD_ACCESS (found by tests/test_browser.py). So
+    other threads draw with renderers of their own, released after each picture, so that any
+    thread may draw or free them next (``Renderer.render`` makes its context current on every
+    call). The main thread keeps its contexts current: no release on the simulator's hot path."""
+    egl = sys.modules.get("mujoco.egl")
+    if egl is None or egl.EGL_DISPLAY is None or not egl.EGL.eglGetCurrentContext():
+        return  # another GL back end, or nothing current
+    egl.EGL.eglMakeCurrent(
+        egl.EGL_DISPLAY, egl.EGL.EGL_NO_SURFACE, egl.EGL.EGL_NO_SURFACE, egl.EGL.EGL_NO_CONTEXT
+    )

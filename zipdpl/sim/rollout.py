@@ -97,6 +97,7 @@ def run_episode(
     record: bool = False,
     max_ticks: int | None = None,
     on_tick=None,
+    case: dict | None = None,
 ) -> dict:
     """Roll ``controller`` out for one trial of ``env`` (an ``UnzipEnv``) from ``seed`` in
     ``bag_state``; returns the trial's summary: seed, bag_state, success, outcome, progress,
@@ -105,11 +106,13 @@ def run_episode(
     ``record``: add ``frames``, the per-tick arrays (``Frames``). ``max_ticks``: cut the trial
     short (tests, the fast mode). ``on_tick(tick, obs, info, action)``: called after the reset
     (tick 0, action None) and after every tick with the action that was sent; ``info`` is the
-    simulator's, with ``done`` added (True on the trial's last tick).
+    simulator's, with ``done`` added (True on the trial's last tick). ``case``: physical constants
+    set by hand (``UnzipEnv.reset``'s ``"case"`` option, e.g. ``{"f0": 5.0}``).
     """
     check_int("max_ticks", max_ticks, 1, none=True)
     hooks = [h for h in (Frames() if record else None, on_tick) if h is not None]
-    obs, info = env.reset(seed=seed, options={"bag_state": bag_state})
+    options = {"bag_state": bag_state} if case is None else {"bag_state": bag_state, "case": case}
+    obs, info = env.reset(seed=seed, options=options)
     reset = getattr(controller, "reset", None)
     if reset is not None:
         reset()
