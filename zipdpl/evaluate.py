@@ -14,10 +14,13 @@ bag state beside the success rates. Seeds: trial k of every state uses seed
 ``seed + k``; evaluation refuses seeds that made the checkpoint's demonstrations. Loads per state:
 ``load_max`` is the mean over successful trials of each trial's largest load, ``load_mean`` the mean
 of each trial's average load (N, the force of the pads on the puller), as the paper reports "max"
-and "avg". ``--workers`` runs trials in parallel processes (one torch thread each). They are
-spawned, so ``evaluate(..., workers=2)`` must be called from a script file, a notebook or the
-command line, not from code piped into ``python -`` (spawned workers re-import ``__main__``), and
-they end with the process that started them, however it ends (zipdpl/lifeline.py).
+and "avg". ``--workers`` runs trials in parallel processes (one torch thread each), the local
+back end of zipdpl/jobs.py. They are spawned, so ``evaluate(..., workers=2)`` must be called from
+a script file, a notebook or the command line, not from code piped into ``python -`` (spawned
+workers re-import ``__main__``), and they end with the process that started them, however it
+ends (zipdpl/lifeline.py). ``--cluster auto`` (or ``ray://HOST:PORT``) runs each trial as a Ray
+task instead, on a local Ray instance or a cluster (docs/cluster.md); a trial gives the same row
+on either.
 
 Refused before the first trial: a checkpoint trained on demos of another scene version than the
 simulator's (``--allow-other-scene`` evaluates it on purpose), a bag state named twice, and an
@@ -33,7 +36,6 @@ import argparse
 import csv
 import functools
 import json
-import multiprocessing as mp
 import os
 import pickle
 import sys
@@ -48,6 +50,7 @@ import zipdpl
 from zipdpl.atomic import atomic_path, check_distinct, check_writable
 from zipdpl.checks import check_int
 from zipdpl.fastmode import flag_or_pick
+from zipdpl.jobs import add_cluster_argument
 from zipdpl.sim.bag_states import BAG_STATES
 from zipdpl.sim.env import SCENE_VERSION
 from zipdpl.sim.rollout import OUTCOMES, outcome_counts, run_episode
@@ -63,16 +66,10 @@ disk): None, the system's temporary folder (``tempfile.gettempdir()``)."""
 _worker = {}
 
 
-def _init_worker(
-    source, command_offset, max_ticks, warmup_ticks, policy_wrapper=None, path=None, parent=None
-):
-    """``source``: a loaded checkpoint (its ``Policy`` is built here, read from ``path``, and
-    wrapped by ``policy_wrapper``) or a controller. ``parent``: the pid of the evaluation, in a
-    pool's worker, which then ends with it (None: in the evaluation's own process)."""
-    if parent is not None:
-        from zipdpl.lifeline import end_with_parent
-
-        end_with_parent(parent)
+def _init_worker(source, command_offset, max_ticks, warmup_ticks, policy_wrapper=None, path=None):
+    """A worker's start (zipdpl/jobs.py runs it once per worker process): ``source``, a loaded
+    checkpoint (its ``Policy`` is built here, read from ``path``, and wrapped by
+    ``policy_wrapper``) or a controller."""
     import torch
 
     torch.set_num_threads(1)
@@ -82,6 +79,7 @@ def _init_worker(
     flush_denormals()  # plumbing (zipdpl/perf.py)
     from zipdpl.sim import UnzipEnv
 
+    _close_worker()  # a Ray worker keeps its process from one evaluation to the next
     _worker["max_ticks"] = max_ticks
     if not isinstance(source, dict):  # a controller such as ``StandStill``: run as it is
         _worker["policy"] = source
@@ -95,6 +93,12 @@ def _init_worker(
         )
         _worker["policy"] = policy if policy_wrapper is None else policy_wrapper(policy)
     _worker["env"] = UnzipEnv()
+
+
+def _close_worker():
+    if "env" in _worker:
+        _worker["env"].close()
+    _worker.clear()
 
 
 def _run_job(job):
@@ -116,6 +120,7 @@ def evaluate(
     warmup_ticks: int | None = None,
     policy_wrapper=None,
     allow_other_scene: bool = False,
+    cluster: str | None = None,
 ) -> dict:
     """Run ``trials`` closed-loop trials per bag state; returns the results (``summarise``).
     ``checkpoint``: a checkpoint's path (its ``Policy`` is evaluated), or any controller with
@@ -125,7 +130,10 @@ def evaluate(
     ``policy_wrapper``: a callable that each worker applies to the checkpoint's ``Policy``, whose
     result it runs instead (it must pickle, e.g. a class or a ``functools.partial`` of one;
     recorded in the results by its ``name``, or its repr). ``allow_other_scene=True``: evaluate a
-    checkpoint trained on demos of another scene version than the simulator's on purpose."""
+    checkpoint trained on demos of another scene version than the simulator's on purpose.
+
+    ``cluster``: run the trials as Ray tasks ("auto", "ray://HOST:PORT", "HOST:PORT";
+    zipdpl/jobs.py, docs/cluster.md) instead of in ``workers`` local processes."""
     from zipdpl.checkpoint import checkpoint_name, load_checkpoint
     from zipdpl.policy import WARMUP_TICKS, Policy
 
@@ -153,7 +161,7 @@ def evaluate(
                 "policy_wrapper: expected a callable that wraps a checkpoint's Policy, got "
                 f"{policy_wrapper!r}" + (" with a controller" if controller is not None else "")
             )
-        if workers > 1:
+        if workers > 1 or cluster is not None:
             _check_pickles("policy_wrapper", policy_wrapper)
     # read once: the workers get the loaded checkpoint
     ckpt = None if controller is not None else load_checkpoint(checkpoint)
@@ -166,7 +174,7 @@ def evaluate(
             "it did not learn. Train it on demos of this simulator, or evaluate it on purpose "
             "with --allow-other-scene (allow_other_scene=True)"
         )
-    if ckpt and workers > 1:  # a worker's failing start is retried for ever: fail here instead
+    if ckpt and (workers > 1 or cluster is not None):  # a worker's failing start: fail here
         import torch
 
         with torch.random.fork_rng(devices=()):  # building a model draws its initial weights
@@ -188,28 +196,28 @@ def evaluate(
     rows = []
     setup = (ckpt or controller, command_offset, max_ticks, warmup_ticks, policy_wrapper)
     path = str(checkpoint) if ckpt else None
-    if workers == 1:
-        import torch
+    import torch
 
-        threads = torch.get_num_threads()
-        try:
-            _init_worker(*setup, path=path)
-            for job in jobs:
-                rows.append(_run_job(job))
-                bar.update(1)
-        finally:
-            if "env" in _worker:
-                _worker["env"].close()
-            _worker.clear()
-            torch.set_num_threads(threads)  # leave the caller's setting as it was
-    else:
-        ctx = mp.get_context("spawn")  # a fresh interpreter per worker: no forked torch threads
-        with ctx.Pool(
-            workers, initializer=_init_worker, initargs=(*setup, path, os.getpid())
-        ) as pool:
-            for r in pool.imap_unordered(_run_job, jobs):
-                rows.append(r)
-                bar.update(1)
+    from zipdpl.jobs import JobsFailed, backend
+
+    threads = torch.get_num_threads()
+
+    def teardown():  # where the trials ran in this process: leave it as it was
+        _close_worker()
+        torch.set_num_threads(threads)  # the caller's setting
+
+    with backend(cluster, workers) as pool:
+        for done in pool.run(
+            _run_job,
+            jobs,
+            labels=[f"trial seed {s}, state ({st})" for s, st in jobs],
+            setup=(_init_worker, (*setup, path)),
+            teardown=teardown,
+        ):
+            if done.error is not None:
+                raise JobsFailed(f"evaluate {name}: {done.label}: {done.error}\n{done.detail}")
+            rows.append(done.value)
+            bar.update(1)
     bar.close()
     order = {st: i for i, st in enumerate(states)}
     rows.sort(key=lambda r: (order[r["bag_state"]], r["seed"]))
@@ -226,6 +234,7 @@ def evaluate(
             "warmup_ticks": warmup_ticks,
             "policy_wrapper": None if policy_wrapper is None else describe_wrapper(policy_wrapper),
             "workers": workers,
+            "cluster": cluster,
             "wall_s": round(time.time() - t0, 1),
             "zipdpl_version": zipdpl.__version__,
             "scene_version": SCENE_VERSION,  # the simulator the trials ran on
@@ -434,6 +443,7 @@ def add_trial_arguments(p: argparse.ArgumentParser):
     p.add_argument("--trials", type=int, default=None, help="trials per bag state (default 30)")
     p.add_argument("--seed", type=int, default=DEFAULT_SEED, help="seed of each state's 1st trial")
     p.add_argument("--workers", type=int, default=1, help="parallel processes (e.g. the cores)")
+    add_cluster_argument(p, "the trials as Ray tasks")
     p.add_argument("--states", default=",".join(BAG_STATES), help="e.g. i,iii (default all)")
     p.add_argument("--max-ticks", type=int, default=None, help="cut trials short (tests)")
     p.add_argument("--json", default=None, help="write the results here (JSON)")
@@ -475,13 +485,15 @@ def run_trials(a: argparse.Namespace, source, prog: str = "evaluate", **evaluate
             command_offset=not a.no_command_offset,
             warmup_ticks=a.warmup,
             allow_other_scene=a.allow_other_scene,
+            cluster=a.cluster,
             **evaluate_kw,
         )
     except ValueError as e:
         print(f"zipdpl {prog}: {e}", file=sys.stderr)
         return 2
     print(format_table(res))
-    print(f"\n{len(res['rows'])} trials in {res['wall_s']:.0f} s with {a.workers} worker(s)")
+    where = f"on Ray ({a.cluster})" if a.cluster else f"with {a.workers} worker(s)"
+    print(f"\n{len(res['rows'])} trials in {res['wall_s']:.0f} s {where}")
     return 0 if write_outputs(res, outputs, prog) else 1
 
 

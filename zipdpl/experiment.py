@@ -16,11 +16,16 @@ checkpoint and protocol) and returns one row of Table I/II. ``experiment`` does 
 variant and for model D, over the same training seeds, and compares them with
 ``zipdpl.compare``: one short run's rate alone cannot say whether a change helped.
 ``python -m zipdpl reproduce`` runs A-E over several training seeds and writes the tables
-(``zipdpl.reproduce``).
+(``zipdpl.reproduce``). ``RunJob`` and ``run_job`` make one ``train_and_evaluate`` a job that
+runs on any back end of zipdpl/jobs.py (``reproduce --jobs``, ``--cluster``; ``python -m zipdpl
+sweep``).
 """
 
 import json
-from dataclasses import dataclass
+import os
+import socket
+import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import zipdpl
@@ -335,3 +340,66 @@ def row_from_results(res: dict, name: str, seed: int, train_s=None, run=None) ->
         "eval_s": res.get("wall_s"),
         "run": run,
     }
+
+
+# ---- one run as a job (zipdpl/jobs.py): the same row on any back end -------------------------
+
+LOCK_WAIT_S = 120.0
+"""How long a job waits for its run folder while another process holds it (a worker of a driver
+that was killed, finishing its last moments) before it fails."""
+
+
+@dataclass(frozen=True)
+class RunJob:
+    """One ``train_and_evaluate`` as a job: what ``run_job`` needs, on any machine."""
+
+    cfg: object
+    """The model: "A".."E" or a ``ModelConfig``."""
+    seed: int
+    """The training seed."""
+    cwd: str
+    """The driver's working folder: relative paths (the demos, the run folder) are read from there
+    on every machine, so it must exist there (a shared filesystem, or the repository cloned at the
+    same path on each machine: docs/cluster.md)."""
+    threads: int | None = None
+    """torch threads of the training (None: torch's default, all cores). A training's numbers
+    depend on it: the same seed gives the same row for the same count."""
+    kw: dict = field(default_factory=dict)
+    """The other arguments of ``train_and_evaluate`` (setting, data, out, trials, workers, ...)."""
+
+    def label(self) -> str:
+        """The job in messages: "model A, training seed 0"."""
+        return f"model {model_name(self.cfg)}, training seed {self.seed}"
+
+
+def run_job(job: RunJob, train=None) -> dict:
+    """Run one job in a worker (or in this process): ``train_and_evaluate`` (or ``train``, a
+    function of the same arguments) in the driver's folder with the job's torch threads, waiting
+    up to ``LOCK_WAIT_S`` for a busy run folder; returns its row. This process's folder and
+    threads are left as they were."""
+    import torch
+
+    from zipdpl.runlock import RunFolderBusy
+
+    if not os.path.isdir(job.cwd):
+        raise ValueError(
+            f"{job.cwd}: the driver's folder is not on this machine ({socket.gethostname()}): "
+            "the demos and the run folders need a shared filesystem, or the repository at the "
+            "same path on every machine (docs/cluster.md)"
+        )
+    here, threads = os.getcwd(), torch.get_num_threads()
+    os.chdir(job.cwd)
+    try:
+        if job.threads is not None:
+            torch.set_num_threads(job.threads)
+        deadline = time.time() + LOCK_WAIT_S
+        while True:
+            try:
+                return (train or train_and_evaluate)(job.cfg, seed=job.seed, **job.kw)
+            except RunFolderBusy:
+                if time.time() > deadline:
+                    raise
+                time.sleep(1.0)
+    finally:
+        torch.set_num_threads(threads)
+        os.chdir(here)

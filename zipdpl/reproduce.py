@@ -25,6 +25,7 @@ tables end with the paper's orderings of the models (``CLAIMS``), each with the 
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -35,8 +36,16 @@ import zipdpl
 from zipdpl.atomic import write_text
 from zipdpl.checks import check_int
 from zipdpl.data import demo_files
-from zipdpl.experiment import PAPER_LOAD, PAPER_SUCCESS, SETTINGS, train_and_evaluate
+from zipdpl.experiment import (
+    PAPER_LOAD,
+    PAPER_SUCCESS,
+    SETTINGS,
+    RunJob,
+    run_job,
+    train_and_evaluate,
+)
 from zipdpl.fastmode import flag_or_pick
+from zipdpl.jobs import JobsFailed, add_cluster_argument
 from zipdpl.sim.bag_states import BAG_STATES
 from zipdpl.sim.env import SCENE_VERSION
 from zipdpl.sim.rollout import OUTCOMES
@@ -72,6 +81,12 @@ def destinations(setting: str, out="out/reproduce") -> dict:
     )
 
 
+def run_one(job: RunJob) -> dict:
+    """One (model, seed) of the reproduction, on any back end: ``zipdpl.experiment.run_job``
+    with this module's ``train_and_evaluate``."""
+    return run_job(job, train=train_and_evaluate)
+
+
 def reproduce(
     models: str = MODELS,
     seeds=(0, 1, 2),
@@ -85,6 +100,10 @@ def reproduce(
     chart="auto",
     progress_bar: bool = True,
     overrides: dict | None = None,
+    cluster: str | None = None,
+    jobs: int = 1,
+    threads="auto",
+    job=run_one,
     **experiment_kw,
 ) -> list[dict]:
     """Train and evaluate every model of ``models`` for every seed (resuming), then write the
@@ -92,8 +111,17 @@ def reproduce(
     results go (None: not written; "auto": ``destinations(setting, out)``, so that only the paper
     setting writes to data/sample and docs). ``overrides``: ModelConfig fields changed in every
     model (e.g. smaller sizes for a test). ``experiment_kw`` go to ``train_and_evaluate`` (e.g.
-    ``epochs``)."""
-    from zipdpl.checkpoint import RUN_CHECKPOINT, release_checkpoint
+    ``epochs``).
+
+    Where the runs go (zipdpl/jobs.py): one at a time in this process (``jobs=1``, the default,
+    each evaluated by ``workers`` processes), ``jobs`` at a time in local processes, or each as a
+    Ray task (``cluster``: "auto", "ray://HOST:PORT", "HOST:PORT"). ``threads``: torch threads
+    per training ("auto": torch's default where one run has this machine, else 1; a training's
+    numbers depend on it). Each row is written as its run finishes; a run that fails is named with
+    its error at the end (``JobsFailed``) and the others go on. ``job``: what runs one
+    ``RunJob`` (``run_one``; a test wraps it)."""
+    from zipdpl.checkpoint import RUN_CHECKPOINT
+    from zipdpl.jobs import backend, failures_message
     from zipdpl.model import get_variant
 
     # every argument checked before the demos are collected and the first model is trained
@@ -105,9 +133,13 @@ def reproduce(
     for seed in seeds:
         check_int("seeds", seed, 0, what="(training seeds)")
     check_int("workers", workers)
+    check_int("jobs", jobs)
+    if threads != "auto":
+        check_int("threads", threads, 1, none=True)
     setting = setting or zipdpl.pick("paper", "fast")
     if setting not in SETTINGS:
         raise ValueError(f"setting: expected one of {sorted(SETTINGS)}, got {setting!r}")
+    pool = backend(cluster, jobs)  # a bad --cluster is refused here, before any work
     auto = destinations(setting, out)
     rows_dir, checkpoints_dir, doc, chart = (
         auto[k] if v == "auto" else v
@@ -129,64 +161,118 @@ def reproduce(
 
         print(f"no demos in {data}: collecting the paper's 36 (python -m zipdpl collect)")
         collect(36, Path(data), seed=0, progress_bar=progress_bar)
-    rows = []
     # what a row was made with beyond the setting ({} for the setting's defaults), as JSON holds it
     protocol = {"overrides": dict(overrides or {}), **experiment_kw}
     protocol = json.loads(json.dumps(protocol, default=str)) if any(protocol.values()) else {}
+    done_rows, todo = {}, []  # (model, seed): its row; the runs still to make
     for seed in seeds:
         for m in models:
-            print(f"== model {m}, training seed {seed} ==", flush=True)
-            done = Path(rows_dir) / f"{m}_s{seed}.json" if rows_dir is not None else None
-            if done is not None and done.exists():
-                row = read_row(done)
-                want_epochs = experiment_kw.get("epochs") or SETTINGS[setting].epochs
-                same = (
-                    row.get("setting") == setting
-                    and row.get("protocol", {}) == protocol
-                    and row.get("scene_version") == SCENE_VERSION  # not a row of another scene
-                    and row.get("epochs") == want_epochs  # nor of another recipe's length
-                )
-                if same:
-                    # a committed result (e.g. in a fresh clone, where out/ is empty): kept
-                    print(f"kept {done} (delete it to run model {m}, seed {seed} again)")
-                    rows.append(row)
-                    continue
-            run = Path(out) / f"{m}_s{seed}"
-            row = train_and_evaluate(
+            row = _kept_row(rows_dir, m, seed, setting, protocol, experiment_kw)
+            if row is not None:
+                done_rows[m, seed] = row
+            else:
+                todo.append((m, seed))
+    with pool:
+        alone = cluster is None and jobs == 1  # one run at a time has this machine to itself
+        runs_threads = (None if alone else 1) if threads == "auto" else threads
+        specs = [
+            RunJob(
                 get_variant(m, **overrides) if overrides else m,
-                setting=setting,
-                seed=seed,
-                data=data,
-                out=str(run),
-                workers=workers,
-                progress_bar=progress_bar,
-                **experiment_kw,
+                seed,
+                cwd=os.getcwd(),
+                threads=runs_threads,
+                kw=dict(
+                    setting=setting,
+                    data=str(data),
+                    out=str(Path(out) / f"{m}_s{seed}"),
+                    workers=workers if alone else 1,  # beside other runs: one core each
+                    progress_bar=progress_bar and alone,
+                    **experiment_kw,
+                ),
             )
-            row["setting"] = setting
+            for m, seed in todo
+        ]
+        if todo:
+            print(
+                f"reproduce: {len(todo)} run(s) to make, {len(done_rows)} kept, on "
+                f"{pool.describe()}",
+                flush=True,
+            )
+        failed = []
+        for d in pool.run(job, specs, labels=[j.label() for j in specs]):
+            m, seed = todo[d.index]
+            if d.error is not None:
+                failed.append(d)
+                print(f"failed: {d.label}: {d.error}\n{d.detail}", file=sys.stderr, flush=True)
+                continue
+            row = dict(d.value, setting=setting)
             if protocol:
                 row["protocol"] = protocol
-            rows.append(row)
+            done_rows[m, seed] = row
+            print(
+                f"done: {d.label}: {row['successes']['all']} of {3 * row['trials_per_state']} "
+                f"opened (training {row.get('train_s') or 0:.0f} s, evaluation "
+                f"{row.get('eval_s') or 0:.0f} s)",
+                flush=True,
+            )
             if rows_dir is not None:
                 write_text(Path(rows_dir) / f"{m}_s{seed}.json", json.dumps(row, indent=1) + "\n")
-            # The released checkpoint is the lowest training seed's, over this call's seeds and
-            # the rows already there (a call for seed 1 alone does not release seed 1's run).
-            known = [seed, *seeds]
-            if rows_dir is not None:
-                known += [
-                    int(f.stem.rsplit("_s", 1)[1]) for f in Path(rows_dir).glob(f"{m}_s*.json")
-                ]
-            if checkpoints_dir is not None and seed == min(known):
-                dst = Path(checkpoints_dir) / f"{m}.pt"
-                if dst.exists():  # e.g. the shipped D and its committed evaluation: kept
-                    print(f"kept {dst} (delete it to replace it with this run's)")
-                else:
-                    release_checkpoint(run / RUN_CHECKPOINT, dst)
+            run = Path(out) / f"{m}_s{seed}"
+            _release(m, seed, seeds, rows_dir, checkpoints_dir, run / RUN_CHECKPOINT)
+    rows = [done_rows[m, seed] for seed in seeds for m in models if (m, seed) in done_rows]
     wall = time.time() - t0
     print(f"reproduction: {len(rows)} runs in {wall:.0f} s (this call; finished runs reused)")
+    if failed:
+        raise JobsFailed(
+            failures_message(failed, f"{len(todo)} runs")
+            + f"\nThe other rows are written{f' in {rows_dir}' if rows_dir else ''}; run the same "
+            "command again to make the missing ones (finished runs are reused)"
+        )
     if doc is not None or chart is not None:
         all_rows = load_rows(rows_dir) if rows_dir is not None else rows
         write_tables(all_rows, doc, chart)
     return rows
+
+
+def _kept_row(rows_dir, m, seed, setting, protocol, experiment_kw) -> dict | None:
+    """The row of model ``m`` and ``seed`` already in ``rows_dir`` if it was made the same way
+    (the setting, the protocol, the scene, the length of training), else None: it runs again."""
+    done = Path(rows_dir) / f"{m}_s{seed}.json" if rows_dir is not None else None
+    if done is None or not done.exists():
+        return None
+    row = read_row(done)
+    want_epochs = experiment_kw.get("epochs") or SETTINGS[setting].epochs
+    same = (
+        row.get("setting") == setting
+        and row.get("protocol", {}) == protocol
+        and row.get("scene_version") == SCENE_VERSION  # not a row of another scene
+        and row.get("epochs") == want_epochs  # nor of another recipe's length
+    )
+    if not same:
+        return None
+    # a committed result (e.g. in a fresh clone, where out/ is empty): kept
+    print(f"kept {done} (delete it to run model {m}, seed {seed} again)")
+    return row
+
+
+def _release(m, seed, seeds, rows_dir, checkpoints_dir, src: Path):
+    """The released checkpoint is the lowest training seed's, over this call's seeds and the rows
+    already there (a call for seed 1 alone does not release seed 1's run); a file already there,
+    such as the shipped D, is kept."""
+    from zipdpl.checkpoint import release_checkpoint
+
+    known = [seed, *seeds]
+    if rows_dir is not None:
+        known += [int(f.stem.rsplit("_s", 1)[1]) for f in Path(rows_dir).glob(f"{m}_s*.json")]
+    if checkpoints_dir is None or seed != min(known):
+        return
+    dst = Path(checkpoints_dir) / f"{m}.pt"
+    if dst.exists():  # e.g. the shipped D and its committed evaluation: kept
+        print(f"kept {dst} (delete it to replace it with this run's)")
+    elif not src.exists():  # trained on a machine without this one's filesystem
+        print(f"not released: {src} is on the machine that trained it (docs/cluster.md)")
+    else:
+        release_checkpoint(src, dst)
 
 
 def load_rows(rows_dir=DEFAULT_ROWS) -> list[dict]:
@@ -489,6 +575,16 @@ def main(argv=None) -> int:
         help="default: paper; another setting writes its rows under --out, not to the docs",
     )
     p.add_argument("--workers", type=int, default=2, help="evaluation processes")
+    p.add_argument(
+        "--jobs", type=int, default=1, help="(model, seed) runs at once in local processes"
+    )
+    add_cluster_argument(p, "each (model, seed) as a Ray task")
+    p.add_argument(
+        "--threads",
+        type=lambda v: None if v == "none" else int(v),
+        default="auto",
+        help="torch threads per training (default: all cores for one run alone here, else 1)",
+    )
     p.add_argument("--data", default="data/demos")
     p.add_argument("--out", default="out/reproduce")
     p.add_argument("--tables-only", action="store_true", help="rewrite the tables from the rows")
@@ -500,7 +596,17 @@ def main(argv=None) -> int:
             print(tables_markdown(rows))
         else:
             setting = flag_or_pick(a.setting, "paper", "fast", "--setting", "the setting {!r}")
-            rows = reproduce(a.models, a.seeds, setting, a.workers, a.data, a.out)
+            rows = reproduce(
+                a.models,
+                a.seeds,
+                setting,
+                a.workers,
+                a.data,
+                a.out,
+                cluster=a.cluster,
+                jobs=a.jobs,
+                threads=a.threads,
+            )
             where = destinations(setting, a.out)
             if where["doc"] is None:  # another setting: the tables here, the docs left alone
                 print(tables_markdown(rows))
@@ -508,4 +614,7 @@ def main(argv=None) -> int:
     except ValueError as e:
         print(f"reproduce: {e}", file=sys.stderr)
         return 2
+    except JobsFailed as e:
+        print(f"reproduce: {e}", file=sys.stderr)
+        return 1
     return 0

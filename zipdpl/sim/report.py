@@ -24,10 +24,8 @@ requirement: ``python -m zipdpl noise`` (zipdpl/research/noise.py).
 """
 
 import argparse
-import multiprocessing as mp
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 
 import mujoco
 import numpy as np
@@ -184,12 +182,11 @@ def table_row(name, rs) -> str:
 
 def map_jobs(fn, jobs: list, workers: int):
     """``fn`` over ``jobs`` in order, in ``workers`` spawned processes (a fresh interpreter each, no
-    forked threads), or in this one for 1; a generator, so results come as they are done."""
-    if workers == 1:
-        yield from map(fn, jobs)
-        return
-    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
-        yield from pool.map(fn, jobs)
+    forked threads), or in this one for 1: the local back end of zipdpl/jobs.py. A generator, so
+    results come as they are done; a job that raises raises ``zipdpl.jobs.JobsFailed``."""
+    from zipdpl.jobs import LocalPool
+
+    yield from LocalPool(workers).map(fn, list(jobs))
 
 
 def _job(job):
