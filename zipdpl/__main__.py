@@ -3,11 +3,13 @@
 Commands:
   bench model    speed of the model blocks (docs/model.md)
   bench sim      speed of the simulator (docs/simulation.md)
+  bench cluster  the job back ends: Ray's start and per-task overhead beside the local pool
   collect        record scripted demonstrations (docs/simulation.md)
   train          train a model on demonstrations (zipdpl/train.py, zipdpl/train_cli.py)
   evaluate       closed-loop trials: the paper's Tables I and II (zipdpl/evaluate.py)
   fit            a model's teacher-forced command error on the expert's trials (zipdpl/fit.py)
   reproduce      the ablation A-E: Tables I and II in docs/results.md (zipdpl/reproduce.py)
+  sweep          many variants over training seeds, each beside model D, in one table
   demo           the main job: the shipped model unzips the bag in each state (zipdpl/demo.py)
   exercises      for teachers: list, solve, strip and grade the notebooks' exercises
 
@@ -23,7 +25,17 @@ research (measured, not adopted: docs/research-log.md; code in zipdpl/research/)
 
 import sys
 
-CORE = ("bench", "collect", "train", "evaluate", "fit", "reproduce", "demo", "exercises")
+CORE = (
+    "bench",
+    "collect",
+    "train",
+    "evaluate",
+    "fit",
+    "reproduce",
+    "sweep",
+    "demo",
+    "exercises",
+)
 RESEARCH = ("blend", "dart", "noise", "smoothing", "burn-in", "feedback", "cosine-lr")
 
 
@@ -33,7 +45,11 @@ def main(argv=None) -> int:
         print(__doc__)
         return 0
     command, rest = argv[0], argv[1:]
-    if command == "bench":
+    if command == "bench" and rest[:1] == ["cluster"]:  # Ray beside the pool (zipdpl/jobs.py)
+        from zipdpl.bench_cluster import main as run
+
+        rest = rest[1:]
+    elif command == "bench":
         from zipdpl.bench import main as run
     elif command == "collect":
         from zipdpl.sim.collect import main as run
@@ -45,6 +61,8 @@ def main(argv=None) -> int:
         from zipdpl.fit import main as run
     elif command == "reproduce":
         from zipdpl.reproduce import main as run
+    elif command == "sweep":
+        from zipdpl.sweep import main as run
     elif command == "demo":
         from zipdpl.demo import main as run
     elif command == "exercises":

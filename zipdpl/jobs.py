@@ -297,7 +297,7 @@ class RayCluster:
         """Connect to the cluster, or start the local instance (about 6 s on an idle machine)."""
         if self.ray is not None:
             return
-        ray = import_ray(self.kind == "local")
+        ray = import_ray(self.kind == "local" or self.loopback())
         if not ray.is_initialized():
             if self.kind == "local":
                 ray.init(
@@ -321,6 +321,11 @@ class RayCluster:
                     f"127.0.0.1 (Ray was imported before zipdpl could set {LOOPBACK}=0): set it "
                     "in the environment, or start a cluster on purpose (docs/cluster.md)"
                 )
+
+    def loopback(self) -> bool:
+        """Whether the address is this machine's alone (127.0.0.1, localhost, ::1)."""
+        body = (self.address or "").removeprefix("ray://")
+        return body.rpartition(":")[0].strip("[]") in ("127.0.0.1", "localhost", "::1")
 
     def close(self):
         """Shut Ray down where this object started it."""

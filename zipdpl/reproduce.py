@@ -581,8 +581,8 @@ def main(argv=None) -> int:
     add_cluster_argument(p, "each (model, seed) as a Ray task")
     p.add_argument(
         "--threads",
-        type=lambda v: None if v == "none" else int(v),
-        default="auto",
+        type=int,
+        default=None,
         help="torch threads per training (default: all cores for one run alone here, else 1)",
     )
     p.add_argument("--data", default="data/demos")
@@ -605,7 +605,7 @@ def main(argv=None) -> int:
                 a.out,
                 cluster=a.cluster,
                 jobs=a.jobs,
-                threads=a.threads,
+                threads="auto" if a.threads is None else a.threads,
             )
             where = destinations(setting, a.out)
             if where["doc"] is None:  # another setting: the tables here, the docs left alone
