@@ -3,6 +3,7 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+CLUSTER_STAMP := $(VENV)/.cluster-installed
 
 .PHONY: setup test lint format lab bench reproduce demo clean
 
@@ -15,12 +16,18 @@ $(STAMP): environment.txt pyproject.toml
 
 setup: $(STAMP)
 
+# The cluster extra, pinned in requirements-cluster.txt: Ray, for --cluster (docs/cluster.md).
+# `make test` installs it for its Ray tests (a local instance); `make demo` does not need it.
+$(CLUSTER_STAMP): requirements-cluster.txt $(STAMP)
+	$(PY) -m pip install --quiet -r requirements-cluster.txt
+	touch $(CLUSTER_STAMP)
+
 # Lint, format check, unit tests, and every notebook under nbval, all in the fast mode, on every
 # core (pytest-xdist: one worker per core; a test module's tests, or a notebook's cells, stay
 # together on one worker, in order). `make test PYTEST_WORKERS=0` runs them in one process.
 PYTEST_WORKERS ?= auto
 XDIST := -n $(PYTEST_WORKERS) --dist loadscope
-test: $(STAMP)
+test: $(STAMP) $(CLUSTER_STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 	ZIPDPL_FAST=1 MUJOCO_GL=egl $(PY) -m pytest $(XDIST) tests
