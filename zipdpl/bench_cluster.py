@@ -7,9 +7,9 @@ Measured on this machine, with the machine's cores (zipdpl/jobs.py):
 
 - **start**: a local Ray instance from ``ray.init`` to its first finished task, and its shutdown;
 - **overhead per job**: jobs that do nothing (``noop``), ``--tasks`` of them at once, through the
-  local pool and through Ray: the wall time per job on a started back end (Ray: the instance
-  already running; the pool: the difference between two runs of n and 2n jobs, each of which
-  spawns its processes), and Ray's round trip of one task at a time;
+  local pool and through Ray: the time to the first result (the pool spawns its processes at
+  each run) and then the time per job between the first result and the last, and Ray's round
+  trip of one task at a time on its started workers;
 - **the fast ablation** (``--ablation``): ``reproduce`` in the fast setting (1 epoch, 1 trial per
   bag state cut at 20 ticks) of models A-E x ``--seeds`` on the committed sample demos, through
   the local pool (one process per core) and through Ray, in fresh folders: the wall time of each,
@@ -38,11 +38,15 @@ def noop(job):
     return job
 
 
-def _wall(pool, n: int) -> float:
+def _timed(pool, n: int) -> tuple[float, float]:
+    """(seconds to the first job's result, ms per job after it) for ``n`` no-op jobs at once:
+    the first includes starting the workers; the second is the back end's steady overhead."""
     t0 = time.perf_counter()
+    stamps = []
     for d in pool.run(noop, list(range(n))):
         assert d.error is None, d.error
-    return time.perf_counter() - t0
+        stamps.append(time.perf_counter() - t0)
+    return stamps[0], 1000 * (stamps[-1] - stamps[0]) / max(1, n - 1)
 
 
 def bench_overhead(tasks: int = 200, rounds: int = 20) -> dict:
@@ -51,20 +55,17 @@ def bench_overhead(tasks: int = 200, rounds: int = 20) -> dict:
 
     cores = os.cpu_count() or 1
     out = {"cores": cores, "tasks": tasks}
-    pool = LocalPool(cores)
-    n_small, n_big = _wall(pool, tasks), _wall(pool, 2 * tasks)
-    out["pool_first_run_s"] = n_small  # spawning the processes, then n jobs
-    out["pool_per_job_ms"] = 1000 * (n_big - n_small) / tasks
+    # the pool spawns its processes at every run: the first result waits for them
+    out["pool_start_s"], out["pool_per_job_ms"] = _timed(LocalPool(cores), tasks)
     ray_back = RayCluster("auto")
     t0 = time.perf_counter()
     ray_back.start()
-    for d in ray_back.run(noop, [0]):
-        assert d.error is None, d.error
-    out["ray_start_s"] = time.perf_counter() - t0  # ray.init and the first task's worker
+    _timed(ray_back, 1)
+    out["ray_start_s"] = time.perf_counter() - t0  # importing Ray, ray.init, the first worker
     try:
-        _wall(ray_back, tasks)  # the workers started
-        out["ray_per_job_ms"] = 1000 * _wall(ray_back, tasks) / tasks
-        trips = [_wall(ray_back, 1) for _ in range(rounds)]
+        _timed(ray_back, tasks)  # every worker started
+        out["ray_per_job_ms"] = _timed(ray_back, tasks)[1]
+        trips = [_timed(ray_back, 1)[0] for _ in range(rounds)]
         out["ray_round_trip_ms"] = 1000 * statistics.median(trips)
     finally:
         t0 = time.perf_counter()
@@ -118,8 +119,8 @@ def print_report(r: dict) -> None:
     if "ray_start_s" in r:
         print(f"{r['cores']} cores; {r['tasks']} jobs that do nothing, at once")
         print(
-            f"  local pool: first run {r['pool_first_run_s']:.2f} s (spawning the processes), "
-            f"then {r['pool_per_job_ms']:.2f} ms per job"
+            f"  local pool: first result after {r['pool_start_s']:.2f} s (spawning the "
+            f"processes), then {r['pool_per_job_ms']:.2f} ms per job"
         )
         print(
             f"  Ray: local start {r['ray_start_s']:.1f} s (to the first task's result), "

@@ -8,9 +8,14 @@ initial bag state.
     python -m zipdpl reproduce                      # A-E x seeds 0, 1, 2: hours on a 2-core CPU
     python -m zipdpl reproduce --seeds 0            # one training seed per model
     python -m zipdpl reproduce --tables-only        # the tables again from the committed results
+    python -m zipdpl reproduce --jobs 2             # two runs at a time, local processes
+    python -m zipdpl reproduce --cluster auto       # each run a Ray task (docs/cluster.md)
 
 Each (model, seed) is one ``zipdpl.experiment.train_and_evaluate`` in
-``out/reproduce/<model>_s<seed>``. It resumes: a (model, seed) whose row is already in
+``out/reproduce/<model>_s<seed>``, a job of zipdpl/jobs.py: one at a time in this process (the
+default), ``--jobs`` at a time in local processes, or each a Ray task (``--cluster``); a run's row
+is written as it finishes, and a run that fails is named with its error while the others go on.
+It resumes: a (model, seed) whose row is already in
 ``rows_dir`` with the same setting is kept (so in a fresh clone, with the committed rows, it runs
 only the seeds still missing); a finished training is not repeated and a finished evaluation is
 reused, so an interrupted reproduction continues where it stopped. Seeds run in the outer loop,
