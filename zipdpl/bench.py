@@ -4,6 +4,10 @@
 ``bench train`` times the trainer's update on float32 beside its fast paths (bfloat16 autocast,
 ``torch.compile``) against this CPU's matrix-product rates: zipdpl/bench_train.py.
 
+``bench cluster`` times the job back ends, Ray's start and per-task overhead beside the local
+process pool (and with ``--ablation`` the fast ablation on both): zipdpl/bench_cluster.py, its
+own flags (``python -m zipdpl bench cluster --help``).
+
 ``bench policy`` times one closed-loop tick of ``Policy.act`` (observation in, joint targets out:
 scaling, ``model.step``, SMT decode, scaling back) on real observations from the simulator, with
 the shipped checkpoint (or ``--checkpoint``); median and 95th percentile over 200 ticks, with
