@@ -277,3 +277,12 @@ def _robot_nodes() -> list[str]:
     ]
     env.close()
     return [f"/meshcat/zipdpl/geom{g}" for g in geoms]
+
+
+def test_a_missing_browser_is_found_missing(monkeypatch):
+    """ZIPDPL_BROWSER names the binary; one that is not there means no browser (the test above
+    then skips, saying how to install one), not a crash inside Playwright."""
+    monkeypatch.setenv("ZIPDPL_BROWSER", "/nonexistent/chromium")
+    assert find_browser() is None
+    monkeypatch.setenv("ZIPDPL_BROWSER", shutil.which("sh"))
+    assert find_browser() == shutil.which("sh")
