@@ -22,16 +22,17 @@ $(CLUSTER_STAMP): requirements-cluster.txt $(STAMP)
 	$(PY) -m pip install --quiet -r requirements-cluster.txt
 	touch $(CLUSTER_STAMP)
 
-# Lint, format check, unit tests, and every notebook under nbval, all in the fast mode, on every
-# core (pytest-xdist: one worker per core; a test module's tests, or a notebook's cells, stay
-# together on one worker, in order). `make test PYTEST_WORKERS=0` runs them in one process.
+# Lint, format check, then the unit tests and every notebook under nbval in one pytest session,
+# all in the fast mode, on every core (pytest-xdist: one worker per core; a test module's tests,
+# or a notebook's cells, stay together on one worker, in order; one session, so that no worker
+# waits for the other at the end of the unit tests). `make test PYTEST_WORKERS=0`: one process.
 PYTEST_WORKERS ?= auto
 XDIST := -n $(PYTEST_WORKERS) --dist loadscope
 test: $(STAMP) $(CLUSTER_STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
-	ZIPDPL_FAST=1 MUJOCO_GL=egl $(PY) -m pytest $(XDIST) tests
-	ZIPDPL_FAST=1 MUJOCO_GL=egl $(PY) -m pytest $(XDIST) --nbval-lax --nbval-cell-timeout=600 -p no:cacheprovider notebooks
+	ZIPDPL_FAST=1 MUJOCO_GL=egl $(PY) -m pytest $(XDIST) --nbval-lax --nbval-cell-timeout=600 \
+		-p no:cacheprovider tests notebooks
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
