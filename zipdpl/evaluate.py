@@ -443,7 +443,7 @@ def add_trial_arguments(p: argparse.ArgumentParser):
     p.add_argument("--trials", type=int, default=None, help="trials per bag state (default 30)")
     p.add_argument("--seed", type=int, default=DEFAULT_SEED, help="seed of each state's 1st trial")
     p.add_argument("--workers", type=int, default=1, help="parallel processes (e.g. the cores)")
-    add_cluster_argument(p, "the trials as Ray tasks")
+    add_cluster_argument(p, "each trial as a task")
     p.add_argument("--states", default=",".join(BAG_STATES), help="e.g. i,iii (default all)")
     p.add_argument("--max-ticks", type=int, default=None, help="cut trials short (tests)")
     p.add_argument("--json", default=None, help="write the results here (JSON)")

@@ -403,3 +403,16 @@ def add_cluster_argument(parser, what: str = "the jobs"):
         "machine's cores, listening on 127.0.0.1 only), a Ray Client address or a cluster's head "
         "(default: this machine's processes, no Ray; docs/cluster.md)",
     )
+
+
+def add_run_arguments(parser, what: str):
+    """``--jobs``, ``--cluster`` and ``--threads``: the flags of a command that trains and
+    evaluates runs (``reproduce``, ``sweep``) on this machine's processes or on Ray."""
+    parser.add_argument("--jobs", type=int, default=1, help="runs at once in local processes")
+    add_cluster_argument(parser, what)
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="torch threads per training (default: all cores for one run alone here, else 1)",
+    )

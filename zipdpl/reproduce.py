@@ -50,7 +50,7 @@ from zipdpl.experiment import (
     train_and_evaluate,
 )
 from zipdpl.fastmode import flag_or_pick
-from zipdpl.jobs import JobsFailed, add_cluster_argument
+from zipdpl.jobs import JobsFailed, add_run_arguments
 from zipdpl.sim.bag_states import BAG_STATES
 from zipdpl.sim.env import SCENE_VERSION
 from zipdpl.sim.rollout import OUTCOMES
@@ -580,16 +580,7 @@ def main(argv=None) -> int:
         help="default: paper; another setting writes its rows under --out, not to the docs",
     )
     p.add_argument("--workers", type=int, default=2, help="evaluation processes")
-    p.add_argument(
-        "--jobs", type=int, default=1, help="(model, seed) runs at once in local processes"
-    )
-    add_cluster_argument(p, "each (model, seed) as a Ray task")
-    p.add_argument(
-        "--threads",
-        type=int,
-        default=None,
-        help="torch threads per training (default: all cores for one run alone here, else 1)",
-    )
+    add_run_arguments(p, "each (model, seed) as a task")
     p.add_argument("--data", default="data/demos")
     p.add_argument("--out", default="out/reproduce")
     p.add_argument("--tables-only", action="store_true", help="rewrite the tables from the rows")

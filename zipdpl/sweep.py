@@ -41,7 +41,7 @@ from zipdpl.experiment import (
     run_job,
     run_name,
 )
-from zipdpl.jobs import JobsFailed, add_cluster_argument, backend, failures_message
+from zipdpl.jobs import JobsFailed, add_run_arguments, backend, failures_message
 from zipdpl.model import ModelConfig, get_variant, model_name
 from zipdpl.sim.env import SCENE_VERSION
 
@@ -286,14 +286,7 @@ def main(argv=None) -> int:
     p.add_argument("--runs", default=RUNS, help=f"the run folders' folder (default {RUNS})")
     p.add_argument("--rows", default=ROWS, help=f"the rows' folder (default {ROWS})")
     p.add_argument("--table", default="auto", help="the table (default out/sweep/SETTING.md)")
-    p.add_argument("--jobs", type=int, default=1, help="runs at once in local processes")
-    add_cluster_argument(p, "each run as a Ray task")
-    p.add_argument(
-        "--threads",
-        type=int,
-        default=None,
-        help="torch threads per training (default: all cores for one run alone here, else 1)",
-    )
+    add_run_arguments(p, "each run as a task")
     p.add_argument("--workers", type=int, default=1, help="evaluation processes of a run alone")
     a = p.parse_args(argv)
     try:

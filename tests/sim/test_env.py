@@ -226,7 +226,7 @@ def test_the_resistance_is_felt_and_too_little_friction_drops_the_puller(env):
 
     low, high = trial(f0=1.0), trial(f0=3.0)
     # the zipper's law R = F0 + ...: 2 N more aligned resistance, about 2 N more load on the
-    # pads while the slider runs (measured 2.8 N over a whole trial: the binding terms grow too)
+    # pads while the slider runs (measured 2.70 N over these 80 ticks: the binding terms grow too)
     assert 1.5 < high["load_mean"] - low["load_mean"] < 4.0
     assert not low["dropped"] and not high["dropped"]
     # the grip holds the puller by friction: at mu = 0.05 the pads slip off it at once
