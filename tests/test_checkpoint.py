@@ -120,6 +120,7 @@ def test_checkpoint_names_its_model(demos, tmp_path):
         "joint_output": "angle",
         "tactile_output": "reading",
         "tactile_step_range": 1.0,
+        "decoder_features": False,
     }
     recipe = load_checkpoint(tiny_checkpoint(demos, tmp_path / "r", epochs=1))
     assert recipe["config"]["joint_output"] == "step" and checkpoint_name(recipe) == "D" + "".join(
@@ -131,3 +132,5 @@ def test_checkpoint_names_its_model(demos, tmp_path):
     # likewise one saved before tactile_output predicted the reading itself
     assert "tactile_output" not in load_checkpoint(SHIPPED)["config"]
     assert model_from_checkpoint(load_checkpoint(SHIPPED))[0].cfg.tactile_output == "reading"
+    # and before decoder_features its image decoder read the weighted maps alone
+    assert not model_from_checkpoint(load_checkpoint(SHIPPED))[0].cfg.decoder_features

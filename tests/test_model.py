@@ -164,6 +164,37 @@ def test_heatmap_weighting_switch():
         assert (model(*x).image - off(*x).image).abs().max() > 1e-6
 
 
+def test_decoder_features_add_the_maps_as_they_are():
+    """``decoder_features``: the decoder's first layer takes the K weighted maps and then the K
+    maps as they are. Zeroing its weights on the second half gives the paper's decoder's image
+    (the same weights otherwise), zeroing the first half that of heatmap_weighting=False: so the
+    first half reads the weighted maps and the second the maps as they are."""
+    torch.manual_seed(0)
+    cfg = small("D")
+    both = DeepPredictiveModel(dataclasses.replace(cfg, decoder_features=True)).eval()
+    paper = DeepPredictiveModel(cfg).eval()
+    unweighted = DeepPredictiveModel(dataclasses.replace(cfg, heatmap_weighting=False)).eval()
+    k = cfg.num_points
+    w = both.image_decoder[0].weight  # ConvTranspose2d: (in 2K, out, 4, 4)
+    assert w.shape[0] == 2 * k and paper.image_decoder[0].weight.shape[0] == k
+    x = inputs(cfg)
+    for model, keep in ((paper, slice(0, k)), (unweighted, slice(k, 2 * k))):
+        state = {n: v.clone() for n, v in both.state_dict().items()}
+        first = state["image_decoder.0.weight"]
+        state["image_decoder.0.weight"] = first[keep].clone()
+        model.load_state_dict(state)
+        masked = {**both.state_dict(), "image_decoder.0.weight": torch.zeros_like(first)}
+        masked["image_decoder.0.weight"][keep] = first[keep]
+        twin = DeepPredictiveModel(dataclasses.replace(cfg, decoder_features=True)).eval()
+        twin.load_state_dict(masked)
+        with torch.no_grad():
+            torch.testing.assert_close(twin(*x).image, model(*x).image, atol=1e-6, rtol=0)
+    with torch.no_grad():  # and both halves matter
+        assert (both(*x).image - paper(*x).image).abs().max() > 1e-4
+    with pytest.raises(ValueError, match="decoder_features: .* need heatmap_weighting=True"):
+        dataclasses.replace(cfg, decoder_features=True, heatmap_weighting=False)
+
+
 def test_paper_sizes_and_parameter_counts():
     """Each variant at the paper's sizes has exactly the trainable parameters docs/model.md
     gives (its line "Parameters (trainable): A 54,243; B ...")."""

@@ -48,11 +48,9 @@ def test_shipped_checkpoint_loads_as_model_d():
         assert ck["train_config"][k] == ABSENT_MEANS[k], k
     # the model is ModelConfig's default: the recipe's D, with the step output
     # every field stored but those added after it was trained, which read as what it did
-    assert set(ModelConfig().__dict__) - set(ck["config"]) == {
-        "tactile_output",
-        "tactile_step_range",
-    }
-    assert {"tactile_output", "tactile_step_range"} <= set(ABSENT_CONFIG)
+    added = {"tactile_output", "tactile_step_range", "decoder_features"}
+    assert set(ModelConfig().__dict__) - set(ck["config"]) == added
+    assert added <= set(ABSENT_CONFIG)
     assert config_from_dict(ck["config"]) == ModelConfig()
     res = json.loads((CK / "D.eval.json").read_text())
     assert res["scene_version"] == res["trained_scene_version"] == ck["scene_version"]

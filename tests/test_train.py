@@ -11,7 +11,12 @@ import torch
 from tiny import assert_resume_is_exact, tiny_checkpoint, tiny_config
 
 import zipdpl.train as train_mod
-from zipdpl.checkpoint import load_checkpoint, model_from_checkpoint, save_checkpoint
+from zipdpl.checkpoint import (
+    load_checkpoint,
+    model_from_checkpoint,
+    release_checkpoint,
+    save_checkpoint,
+)
 from zipdpl.data import load_demo, save_demo
 from zipdpl.policy import Policy
 from zipdpl.train import TrainingDiverged, read_log, train
@@ -464,3 +469,44 @@ def test_resuming_without_a_hook_whose_setting_is_unlisted_is_refused(demos, tmp
     tiny_checkpoint(demos, tmp_path, epochs=1, hooks=Hooks(settings={"new_study": 1.0}))
     with pytest.raises(ValueError, match="changed settings .*new_study"):
         train(tiny_config(demos, tmp_path, epochs=2), resume=True, progress_bar=False)
+
+
+def test_weight_average_is_the_mean_of_the_last_epochs_and_resumes_exactly(demos, tmp_path):
+    """``average_epochs=3`` of 5: the checkpoint's ``model`` (what the policy loads) is the mean,
+    computed here in float64 numpy, of the weights at the ends of epochs 2, 3 and 4, recorded by
+    ``on_epoch``; the weights Adam goes on from are the last epoch's; the released checkpoint
+    keeps only the average; a run killed mid-average resumes to the same average bit for bit."""
+    seen = {}
+
+    def record(epoch, model, row):
+        seen[epoch] = {k: v.detach().double().numpy().copy() for k, v in model.state_dict().items()}
+
+    tc = tiny_config(demos, tmp_path / "whole", epochs=5, average_epochs=3, checkpoint_every=2)
+    model, path = train(tc, progress_bar=False, on_epoch=record)
+    ckpt = load_checkpoint(path)
+    assert ckpt["average_count"] == 3
+    for k, avg in ckpt["model"].items():
+        want = np.mean([seen[e][k] for e in (2, 3, 4)], axis=0)
+        np.testing.assert_allclose(avg.double().numpy(), want, rtol=0, atol=1e-6, err_msg=k)
+        np.testing.assert_array_equal(ckpt["weights_in_training"][k].numpy(), seen[4][k])
+        assert torch.equal(model.state_dict()[k], avg)  # train() returns the kept weights
+    moved = [k for k in seen[4] if not np.array_equal(seen[4][k], seen[2][k])]
+    assert len(moved) > 5  # the average differs from the last weights: a mean of distinct ones
+    assert not all(torch.equal(ckpt["model"][k], ckpt["weights_in_training"][k]) for k in moved)
+    released = load_checkpoint(release_checkpoint(path, tmp_path / "r.pt"))
+    assert "weights_in_training" not in released and "average_count" not in released
+    model_from_checkpoint(released)  # the average alone loads as a model
+    # killed after epoch 3 (its checkpoint at epoch 2 holds one averaged epoch), resumed
+    broken = tiny_config(demos, tmp_path / "broken", epochs=5, average_epochs=3, checkpoint_every=2)
+    assert_resume_is_exact(path, broken, 3)
+    resumed = load_checkpoint(tmp_path / "broken" / "checkpoint.pt")
+    assert resumed["average_count"] == 3
+    for k, v in ckpt["weights_in_training"].items():
+        assert torch.equal(v, resumed["weights_in_training"][k]), k
+
+
+def test_weight_average_longer_than_the_run_is_refused(demos, tmp_path):
+    with pytest.raises(ValueError, match="average_epochs: expected at most the run's 3 epochs"):
+        train(tiny_config(demos, tmp_path, epochs=3, average_epochs=4), progress_bar=False)
+    with pytest.raises(ValueError, match="average_epochs"):
+        train(tiny_config(demos, tmp_path, epochs=3, average_epochs=-1), progress_bar=False)

@@ -13,8 +13,10 @@ A checkpoint is a dict of plain tensors and Python values (``torch.save``), read
   scaling, ``zipdpl.data.Bounds``), ``epoch``: always there;
 - ``command_offset``, ``train_config``, ``train_files``, ``val_files``, ``demo_seeds``,
   ``scene_version``, ``alpha``: written by ``zipdpl.train``;
-- ``optimizer``, ``rng``, ``torch_rng``: the states a resumed run needs, dropped by
-  ``release_checkpoint`` (a third of the size; what is committed and what the policy loads).
+- ``optimizer``, ``rng``, ``torch_rng``: the states a resumed run needs, and, where the run
+  averages its weights (``TrainConfig.average_epochs``; ``model`` is then the average),
+  ``weights_in_training`` and ``average_count``: all dropped by ``release_checkpoint`` (a third
+  of the size; what is committed and what the policy loads).
 
 ``load_checkpoint`` checks what it reads before anything uses it, and names the file and the key in
 every refusal: a file that is not torch's zip format, one whose bytes fail the zip's CRC-32 checks
@@ -44,7 +46,8 @@ SHIPPED = Path(__file__).resolve().parents[1] / "data" / "sample" / "checkpoints
 
 FORMAT = "zipdpl-checkpoint"
 REQUIRED_KEYS = ("format", "version", "variant", "config", "model", "bounds", "epoch")
-TRAINING_STATE = ("optimizer", "rng", "torch_rng")  # what a released checkpoint leaves out
+TRAINING_STATE = ("optimizer", "rng", "torch_rng", "weights_in_training", "average_count")
+"""What a released checkpoint leaves out: what only a resumed run reads."""
 
 
 def config_to_dict(cfg: ModelConfig) -> dict:
@@ -52,10 +55,16 @@ def config_to_dict(cfg: ModelConfig) -> dict:
     return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(cfg).items()}
 
 
-ABSENT_CONFIG = {"joint_output": "angle", "tactile_output": "reading", "tactile_step_range": 1.0}
+ABSENT_CONFIG = {
+    "joint_output": "angle",
+    "tactile_output": "reading",
+    "tactile_step_range": 1.0,
+    "decoder_features": False,
+}
 """ModelConfig fields added after checkpoints were saved, and what a checkpoint without one did
 (before ``joint_output`` there was only the paper's angle output; before ``tactile_output``, the
-reading itself, where ``tactile_step_range`` is not read)."""
+reading itself, where ``tactile_step_range`` is not read; before ``decoder_features``, the
+weighted maps alone)."""
 
 
 def config_from_dict(d: dict) -> ModelConfig:
@@ -198,10 +207,11 @@ ABSENT_MEANS = {
     "tactile_weight": 1.0,
     "compile": False,
     "precision": "float32",
+    "average_epochs": 0,
 }
 """Training settings that a checkpoint's ``train_config`` may lack, and what a run without them
-did: ``window_to_end``, ``image_weight``, ``tactile_weight``, ``compile`` and ``precision`` were
-added after runs were saved; the others are studies
+did: ``window_to_end``, ``image_weight``, ``tactile_weight``, ``compile``, ``precision`` and
+``average_epochs`` were added after runs were saved; the others are studies
 (zipdpl/research/) whose hooks record them, and a run that records none used none."""
 RESUME_FREE = ("epochs", "device", "threads", "out")
 """Training settings that a resumed run may change."""

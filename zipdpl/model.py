@@ -57,6 +57,12 @@ class ModelConfig:
     """Standard deviation of the heatmaps around predicted points, in image units."""
     heatmap_weighting: bool = True
     """Weight the image feature maps by heatmaps of the predicted points (False: use them as is)."""
+    decoder_features: bool = False
+    """Not in the paper: give the image decoder the K feature maps as they are beside the K
+    heatmap-weighted ones (2K channels), so that it can draw the scene away from the points while
+    the points still shape the image (with heatmap_weighting). The paper's decoder sees the
+    weighted maps only, which leaves it four discs to draw from (docs/research-log.md,
+    "What bounds the image")."""
     use_smt: bool = True
     """Predict joints through the softmax transformation (else as values with an MSE loss)."""
     bins: int = 1000
@@ -116,6 +122,11 @@ class ModelConfig:
                 f"tactile_output: expected 'reading' or 'step', got {self.tactile_output!r}"
             )
         check_positive_float("tactile_step_range", self.tactile_step_range)
+        if self.decoder_features and not self.heatmap_weighting:
+            raise ValueError(
+                "decoder_features: the unweighted feature maps beside the weighted ones need "
+                "heatmap_weighting=True (without it the decoder already sees them as they are)"
+            )
 
     def differences(self, base: "ModelConfig | None" = None) -> dict:
         """The fields that differ from ``base`` (default: the defaults, model D), for printing a
@@ -246,8 +257,9 @@ class DeepPredictiveModel(nn.Module):
             self.joint_head = nn.Linear(cfg.hidden, cfg.joints)
 
         # --- image prediction (paper: heatmaps x feature maps -> transposed CNN) ---
+        k_in = 2 * k if cfg.decoder_features else k  # the weighted maps [and the maps as is]
         self.image_decoder = nn.Sequential(
-            nn.ConvTranspose2d(k, c2, 4, stride=2, padding=1),  # (N, c2, 32, 32)
+            nn.ConvTranspose2d(k_in, c2, 4, stride=2, padding=1),  # (N, c2, 32, 32)
             nn.ReLU(inplace=True),
             nn.ConvTranspose2d(c2, 3, 4, stride=2, padding=1),  # (N, 3, 64, 64)
             nn.Sigmoid(),
@@ -353,7 +365,9 @@ class DeepPredictiveModel(nn.Module):
         # Image prediction: heatmaps of the predicted points weight the encoder's feature maps.
         if cfg.heatmap_weighting:
             maps = heatmap(predicted_points.reshape(n, k, 2), self.feature_size, cfg.heatmap_width)
-            features = features * maps  # (N, K, 16, 16)
+            weighted = features * maps  # (N, K, 16, 16)
+            # not in the paper (decoder_features): the maps as they are beside: (N, 2K, 16, 16)
+            features = torch.cat([weighted, features], 1) if cfg.decoder_features else weighted
         features = features.contiguous(memory_format=torch.channels_last)
         pred_image = self.image_decoder(features).contiguous()  # (N, 3, H, W)
         pred_image = pred_image.reshape(b, t, 3, s, s)  # (B, T, 3, H, W)

@@ -132,6 +132,13 @@ class TrainConfig:
     """alpha from ``alpha_end_epoch`` on (the paper: 0.1)."""
     alpha_end_epoch: int | None = None
     """Epoch from which alpha = alpha_end; None: a tenth of the epochs (paper: 1000 of 10,000)."""
+    average_epochs: int = 0
+    """Not in the paper: the model a run keeps (its checkpoint's ``model``, what the policy
+    loads) is the mean of the weights at the end of each of the last ``average_epochs`` epochs
+    (0: the last epoch's weights, the paper). Averaging the late epochs' weights (Izmailov et al.
+    2018, "Averaging weights leads to wider optima", SWA) smooths out the last updates' noise;
+    measured against the spread between training seeds in docs/research-log.md. The loss log
+    and validation follow the weights being trained."""
     checkpoint_every: int = 10
     """Write checkpoint.pt every this many epochs (and at the end)."""
     val_every: int = 10
@@ -265,9 +272,9 @@ def train(
         opt = torch.optim.Adam(model.parameters(), lr=tc.lr, betas=tuple(tc.betas))
         gen = torch.Generator().manual_seed(tc.seed + 1)  # batch order and input noise
         record = _run_record(tc, model, train_set, val_set, hooks)  # what every checkpoint holds
-        start, elapsed = _resume(resume, ckpt_path, log_path, record, model, opt, gen, tc)
+        start, elapsed, average = _resume(resume, ckpt_path, log_path, record, model, opt, gen, tc)
         if start >= tc.epochs:
-            return model.eval(), ckpt_path
+            return _kept(model, average).eval(), ckpt_path
 
         schedule, weights = tc.schedule(), tc.loss_weights()
         net, forward, loss = update_parts(tc, model, hooks.forward)
@@ -307,10 +314,13 @@ def train(
             bar.set_postfix({k: f"{row[k]:.4g}" for k in ("total", "image", "joints") if k in row})
             if on_epoch is not None:
                 on_epoch(epoch, model, row)
+            if epoch >= tc.epochs - tc.average_epochs:
+                average = WeightAverage.add(average, model)
             if (epoch + 1) % tc.checkpoint_every == 0 or epoch + 1 == tc.epochs:
-                state = _training_state(model, opt, gen, epoch + 1, alpha)
+                state = _training_state(model, opt, gen, epoch + 1, alpha, average)
                 save_checkpoint(ckpt_path, {**record, **state})
         bar.close()
+        _kept(model, average)
         try:
             plot_log(log_path, out / "loss.png")
         except Exception as e:  # a plot must never lose a finished run
@@ -371,6 +381,12 @@ def check_config(tc: TrainConfig):
     for name in ("alpha_start", "alpha_end"):
         check_number(name, getattr(tc, name), 0, 1, lo_open=True, hi_open=False)
     check_int("alpha_end_epoch", tc.alpha_end_epoch, 1, none=True, what="epochs")
+    check_int("average_epochs", tc.average_epochs, 0, what="epochs")
+    if tc.average_epochs > tc.epochs:
+        raise ValueError(
+            f"average_epochs: expected at most the run's {tc.epochs} epochs, "
+            f"got {tc.average_epochs}"
+        )
     if tc.precision not in ("float32", "bfloat16"):
         raise ValueError(f"precision: expected 'float32' or 'bfloat16', got {tc.precision!r}")
     if tc.labels not in LABELS:
@@ -429,27 +445,66 @@ def _run_record(tc, model, train_set, val_set, hooks: Hooks) -> dict:
     }
 
 
-def _training_state(model, opt, gen, epoch: int, alpha: float) -> dict:
-    """What a resumed run needs: the weights, Adam's state and the random generators."""
-    return {
-        "model": {k: v.detach().cpu() for k, v in model.state_dict().items()},
+@dataclass
+class WeightAverage:
+    """The running mean of the weights at the ends of the averaged epochs
+    (``TrainConfig.average_epochs``): ``weights`` (a state dict), over ``count`` epochs."""
+
+    weights: dict
+    count: int
+
+    @staticmethod
+    def add(average: "WeightAverage | None", model) -> "WeightAverage":
+        """``average`` with the model's present weights added (a new one where None)."""
+        now = {k: v.detach().cpu() for k, v in model.state_dict().items()}
+        if average is None:
+            return WeightAverage({k: v.clone() for k, v in now.items()}, 1)
+        n = average.count + 1
+        for k, v in now.items():
+            if v.is_floating_point():  # the running mean: m += (w - m) / n
+                average.weights[k] += (v - average.weights[k]) / n
+        average.count = n
+        return average
+
+
+def _kept(model, average: "WeightAverage | None"):
+    """The model with the weights the run keeps: the average where there is one."""
+    if average is not None:
+        model.load_state_dict(average.weights)
+    return model
+
+
+def _training_state(model, opt, gen, epoch: int, alpha: float, average=None) -> dict:
+    """What a resumed run needs: the weights, Adam's state and the random generators; with a
+    weight average (``TrainConfig.average_epochs``), ``model`` holds the average (the weights
+    the policy loads) and ``weights_in_training`` the weights Adam goes on from."""
+    weights = {k: v.detach().cpu() for k, v in model.state_dict().items()}
+    state = {
+        "model": weights if average is None else average.weights,
         "optimizer": opt.state_dict(),
         "epoch": epoch,
         "alpha": alpha,
         "rng": gen.get_state(),
         "torch_rng": torch.get_rng_state(),
     }
+    if average is not None:
+        state["weights_in_training"] = weights
+        state["average_count"] = average.count
+    return state
 
 
-def _resume(resume, ckpt_path, log_path, record, model, opt, gen, tc) -> tuple[int, float]:
+def _resume(resume, ckpt_path, log_path, record, model, opt, gen, tc) -> tuple:
     """Load the run's checkpoint into ``model``, ``opt`` and ``gen`` where ``resume`` (its
     settings checked by ``zipdpl.checkpoint.check_resumable``); returns (first epoch to train,
-    seconds the run has taken so far)."""
+    seconds the run has taken so far, the weight average so far or None)."""
     if resume and ckpt_path.exists():
         ckpt = load_checkpoint(ckpt_path)
         defaults = _jsonable(dataclasses.asdict(TrainConfig()))
         check_resumable(ckpt, ckpt_path, record, defaults, tc.data)
-        model.load_state_dict(ckpt["model"])
+        average = None
+        if "weights_in_training" in ckpt:
+            average = WeightAverage(ckpt["model"], int(ckpt["average_count"]))
+        model.load_state_dict(ckpt.get("weights_in_training", ckpt["model"]))
         try:
             opt.load_state_dict(ckpt["optimizer"])
             gen.set_state(ckpt["rng"])
@@ -463,7 +518,7 @@ def _resume(resume, ckpt_path, log_path, record, model, opt, gen, tc) -> tuple[i
         start = ckpt["epoch"]
         _truncate_log(log_path, start)
         done = read_log(log_path) if start else []
-        return start, (done[-1]["time"] if done else 0.0)  # the log's time counts every part
+        return start, (done[-1]["time"] if done else 0.0), average  # the log's time: every part
     if resume:  # a fresh run: no rows of an earlier one (e.g. killed before its first checkpoint)
         killed = " (a run killed before it wrote one: its log is dropped)"
         print(
@@ -472,7 +527,7 @@ def _resume(resume, ckpt_path, log_path, record, model, opt, gen, tc) -> tuple[i
             flush=True,
         )
     log_path.unlink(missing_ok=True)
-    return 0, 0.0
+    return 0, 0.0, None
 
 
 def make_batch(tc: TrainConfig, dataset: DemoDataset, idx, first, gen, device="cpu") -> Batch:
