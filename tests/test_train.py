@@ -505,6 +505,16 @@ def test_weight_average_is_the_mean_of_the_last_epochs_and_resumes_exactly(demos
         assert torch.equal(v, resumed["weights_in_training"][k]), k
 
 
+def test_weight_average_without_its_count_is_refused_on_resume(demos, tmp_path):
+    tc = tiny_config(demos, tmp_path, epochs=3, average_epochs=2)
+    _, path = train(tc, progress_bar=False)
+    ckpt = load_checkpoint(path)
+    del ckpt["average_count"]
+    save_checkpoint(path, {**ckpt, "epoch": 2})
+    with pytest.raises(ValueError, match="'average_count' should be the number of averaged"):
+        train(tc, resume=True, progress_bar=False)
+
+
 def test_weight_average_longer_than_the_run_is_refused(demos, tmp_path):
     with pytest.raises(ValueError, match="average_epochs: expected at most the run's 3 epochs"):
         train(tiny_config(demos, tmp_path, epochs=3, average_epochs=4), progress_bar=False)

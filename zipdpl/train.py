@@ -503,7 +503,14 @@ def _resume(resume, ckpt_path, log_path, record, model, opt, gen, tc) -> tuple:
         check_resumable(ckpt, ckpt_path, record, defaults, tc.data)
         average = None
         if "weights_in_training" in ckpt:
-            average = WeightAverage(ckpt["model"], int(ckpt["average_count"]))
+            count = ckpt.get("average_count")
+            if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+                raise ValueError(
+                    f"{ckpt_path}: 'average_count' should be the number of averaged epochs (an "
+                    f"integer >= 1) beside 'weights_in_training', got {count!r}: a damaged run; "
+                    "--overwrite starts it again"
+                )
+            average = WeightAverage(ckpt["model"], count)
         model.load_state_dict(ckpt.get("weights_in_training", ckpt["model"]))
         try:
             opt.load_state_dict(ckpt["optimizer"])
