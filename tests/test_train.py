@@ -496,13 +496,23 @@ def test_weight_average_is_the_mean_of_the_last_epochs_and_resumes_exactly(demos
     released = load_checkpoint(release_checkpoint(path, tmp_path / "r.pt"))
     assert "weights_in_training" not in released and "average_count" not in released
     model_from_checkpoint(released)  # the average alone loads as a model
-    # killed after epoch 3 (its checkpoint at epoch 2 holds one averaged epoch), resumed
-    broken = tiny_config(demos, tmp_path / "broken", epochs=5, average_epochs=3, checkpoint_every=2)
-    assert_resume_is_exact(path, broken, 3)
+    # killed in epoch 3, before its checkpoint: the last one (epoch 3, written after epoch
+    # index 2) holds one averaged epoch, so the resume starts from a stored average
+    broken = tiny_config(demos, tmp_path / "broken", epochs=5, average_epochs=3, checkpoint_every=1)
+    with pytest.raises(KeyboardInterrupt):
+        train(broken, progress_bar=False, on_epoch=lambda e, m, r: e == 3 and exit_run())
+    mid = load_checkpoint(tmp_path / "broken" / "checkpoint.pt")
+    assert mid["epoch"] == 3 and mid["average_count"] == 1
+    train(broken, resume=True, progress_bar=False)
     resumed = load_checkpoint(tmp_path / "broken" / "checkpoint.pt")
+    assert all(torch.equal(ckpt["model"][k], resumed["model"][k]) for k in ckpt["model"])
     assert resumed["average_count"] == 3
     for k, v in ckpt["weights_in_training"].items():
         assert torch.equal(v, resumed["weights_in_training"][k]), k
+
+
+def exit_run():
+    raise KeyboardInterrupt  # a kill mid-run
 
 
 def test_weight_average_without_its_count_is_refused_on_resume(demos, tmp_path):

@@ -456,7 +456,7 @@ class WeightAverage:
     @staticmethod
     def add(average: "WeightAverage | None", model) -> "WeightAverage":
         """``average`` with the model's present weights added (a new one where None)."""
-        now = {k: v.detach().cpu() for k, v in model.state_dict().items()}
+        now = _weights(model)
         if average is None:
             return WeightAverage({k: v.clone() for k, v in now.items()}, 1)
         n = average.count + 1
@@ -465,6 +465,11 @@ class WeightAverage:
                 average.weights[k] += (v - average.weights[k]) / n
         average.count = n
         return average
+
+
+def _weights(model) -> dict:
+    """The model's state dict, detached, on the CPU (what checkpoints and the average hold)."""
+    return {k: v.detach().cpu() for k, v in model.state_dict().items()}
 
 
 def _kept(model, average: "WeightAverage | None"):
@@ -478,7 +483,7 @@ def _training_state(model, opt, gen, epoch: int, alpha: float, average=None) -> 
     """What a resumed run needs: the weights, Adam's state and the random generators; with a
     weight average (``TrainConfig.average_epochs``), ``model`` holds the average (the weights
     the policy loads) and ``weights_in_training`` the weights Adam goes on from."""
-    weights = {k: v.detach().cpu() for k, v in model.state_dict().items()}
+    weights = _weights(model)
     state = {
         "model": weights if average is None else average.weights,
         "optimizer": opt.state_dict(),
