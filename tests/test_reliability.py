@@ -836,6 +836,25 @@ def test_a_release_path_that_is_a_folder_is_refused_before_training(demos, tmp_p
     assert "--release" in capsys.readouterr().err and not (run / "log.jsonl").exists()
 
 
+def test_a_finished_averaging_run_releases_either_arm_without_training(demos, tmp_path, capsys):
+    """``--resume --release P --release-weights last`` on a finished averaging run writes the
+    last epoch's weights (the run's ``weights_in_training``) and trains nothing; the default
+    writes the average."""
+    run = tmp_path / "run"
+    argv = [*_tiny_train_argv(demos, run, 2), "--average-epochs", "2"]
+    assert _train(argv) == 0
+    ckpt, log = load_checkpoint(run / "checkpoint.pt"), (run / "log.jsonl").read_bytes()
+    for weights, key in (("last", "weights_in_training"), ("kept", "model")):
+        out = tmp_path / f"{weights}.pt"
+        flags = ["--resume", "--release", str(out), "--release-weights", weights]
+        assert _train([*argv, *flags]) == 0
+        assert "nothing to do" in capsys.readouterr().out
+        got = load_checkpoint(out)["model"]
+        assert all(torch.equal(got[k], v) for k, v in ckpt[key].items()), weights
+    assert (run / "log.jsonl").read_bytes() == log  # no epoch trained
+    assert not all(torch.equal(ckpt["model"][k], v) for k, v in ckpt["weights_in_training"].items())
+
+
 def test_a_full_disk_while_saving_keeps_the_last_checkpoint_and_says_so(
     demos, tmp_path, monkeypatch, capsys
 ):

@@ -264,6 +264,11 @@ def test_release_is_smaller_loads_and_cannot_resume(demos, tmp_path):
     for k in set(b) - {"model", "bounds", "command_offset", "released_from"}:
         assert a[k] == b[k], k
     Policy.from_checkpoint(rel)
+    # without an average the last weights are the model: the same release
+    last = load_checkpoint(release_checkpoint(full, tmp_path / "last.pt", weights="last"))
+    assert all(torch.equal(a["model"][k], last["model"][k]) for k in a["model"])
+    with pytest.raises(ValueError, match="weights: expected one of .*'kept', 'last'.*got 'best'"):
+        release_checkpoint(full, tmp_path / "x.pt", weights="best")
     (tmp_path / "run2").mkdir()
     (tmp_path / "run2" / "checkpoint.pt").write_bytes(rel.read_bytes())
     with pytest.raises(ValueError, match="released checkpoint .* cannot resume"):
@@ -496,6 +501,14 @@ def test_weight_average_is_the_mean_of_the_last_epochs_and_resumes_exactly(demos
     released = load_checkpoint(release_checkpoint(path, tmp_path / "r.pt"))
     assert "weights_in_training" not in released and "average_count" not in released
     model_from_checkpoint(released)  # the average alone loads as a model
+    # the other arm: the last epoch's weights, released for a paired comparison
+    last = load_checkpoint(release_checkpoint(path, tmp_path / "last.pt", weights="last"))
+    assert "weights_in_training" not in last and "average_count" not in last
+    for k in seen[4]:
+        np.testing.assert_array_equal(last["model"][k].numpy(), seen[4][k], err_msg=k)
+    model_from_checkpoint(last)
+    with pytest.raises(ValueError, match="average of 3 epochs .* no 'weights_in_training'"):
+        release_checkpoint(tmp_path / "r.pt", tmp_path / "gone.pt", weights="last")
     # killed in epoch 3, before its checkpoint: the last one (epoch 3, written after epoch
     # index 2) holds one averaged epoch, so the resume starts from a stored average
     broken = tiny_config(demos, tmp_path / "broken", epochs=5, average_epochs=3, checkpoint_every=1)

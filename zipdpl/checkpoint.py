@@ -249,14 +249,33 @@ def check_resumable(ckpt: dict, path, record: dict, defaults: dict, data) -> Non
         )
 
 
-def release_checkpoint(src, dst) -> Path:
+RELEASE_WEIGHTS = ("kept", "last")
+"""What ``release_checkpoint`` writes as ``model``: "kept", the checkpoint's own ``model`` (the
+average, where the run averages its weights); "last", the weights at the end of the run's last
+epoch (``weights_in_training``: an averaging run's other arm, for a paired comparison)."""
+
+
+def release_checkpoint(src, dst, weights: str = "kept") -> Path:
     """Copy a checkpoint without its optimizer and random-generator states: a third of the size,
     for committing and for the policy (``python -m zipdpl train ... --release DST``); a released
-    checkpoint cannot be resumed."""
+    checkpoint cannot be resumed. ``weights`` (``RELEASE_WEIGHTS``) picks the weights it holds."""
+    if weights not in RELEASE_WEIGHTS:
+        raise ValueError(f"weights: expected one of {RELEASE_WEIGHTS}, got {weights!r}")
     ckpt = load_checkpoint(src)
+    if weights == "last" and "weights_in_training" in ckpt:
+        ckpt["model"] = ckpt["weights_in_training"]
+    elif weights == "last" and "optimizer" not in ckpt:
+        averaged = ckpt.get("train_config", {}).get("average_epochs", 0)
+        if averaged:  # a released average: the last weights are gone
+            raise ValueError(
+                f"{src}: its model is the average of {averaged} epochs and it holds no "
+                f"'weights_in_training' (a released checkpoint); expected the run's own checkpoint"
+            )
+    # otherwise ``model`` is the last weights already: a run without an average, or one whose
+    # average has not begun
     for k in TRAINING_STATE:
         ckpt.pop(k, None)
-    ckpt["released_from"] = str(src)
+    ckpt["released_from"] = str(src) + ("" if weights == "kept" else f" ({weights} weights)")
     return save_checkpoint(dst, ckpt)
 
 

@@ -6,6 +6,8 @@
     python -m zipdpl train ... --full                # the paper's setting (10,000 epochs; a GPU)
     python -m zipdpl train ... --set num_points=8    # any ModelConfig field
     python -m zipdpl train ... --release D.pt        # also write the checkpoint for committing
+    python -m zipdpl train ... --resume --release last.pt --release-weights last
+                                                     # a finished averaging run's last weights
 
 The command refuses to start a fresh run in a folder that holds a checkpoint or a log (``--resume``
 continues it, ``--overwrite`` replaces it), and a run folder that another training is writing
@@ -25,7 +27,7 @@ from pathlib import Path
 
 import zipdpl
 from zipdpl.atomic import check_writable
-from zipdpl.checkpoint import RUN_CHECKPOINT, load_checkpoint, release_checkpoint
+from zipdpl.checkpoint import RELEASE_WEIGHTS, RUN_CHECKPOINT, load_checkpoint, release_checkpoint
 from zipdpl.fastmode import say
 from zipdpl.runlock import run_lock
 from zipdpl.train import (
@@ -111,6 +113,13 @@ def parser(prog: str = "python -m zipdpl train", description: str | None = None)
         default=None,
         metavar="PATH",
         help="also write the final checkpoint without optimizer state to PATH (for committing)",
+    )
+    p.add_argument(
+        "--release-weights",
+        choices=RELEASE_WEIGHTS,
+        default="kept",
+        help="the weights --release writes: kept (the checkpoint's model: the average with "
+        "--average-epochs) or last (the last epoch's; an averaging run's other arm)",
     )
     return p
 
@@ -239,7 +248,7 @@ def check_release(release, ckpt_path: Path):
 
 def _release(a, path) -> int:
     if a.release:
-        print(f"released {release_checkpoint(path, a.release)}")
+        print(f"released {release_checkpoint(path, a.release, a.release_weights)}")
     return 0
 
 
