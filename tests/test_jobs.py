@@ -115,15 +115,20 @@ def test_an_unreachable_address_is_refused_in_seconds():
 
 
 def test_without_ray_the_cluster_flag_says_how_to_install_it(monkeypatch, tmp_path, capsys):
+    """Refused with the install command before any work: no demos collected, nothing trained
+    (the demos' folder is missing, so the command would collect them first)."""
+    import zipdpl.reproduce as rep
+    import zipdpl.sim.collect
+
     monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` now fails, as if not installed
     with pytest.raises(ValueError, match=r"pip install -r requirements-cluster\.txt"):
         import_ray(local=True)
-    import zipdpl.reproduce as rep
-
+    monkeypatch.setattr(zipdpl.sim.collect, "collect", _never)
     monkeypatch.setattr(rep, "train_and_evaluate", _never)
     argv = ["--models", "A", "--seeds", "0", "--setting", "fast", "--cluster", "auto"]
-    assert rep.main([*argv, "--out", str(tmp_path)]) == 2
+    assert rep.main([*argv, "--data", str(tmp_path / "MISSING"), "--out", str(tmp_path)]) == 2
     assert "pip install -r requirements-cluster.txt" in capsys.readouterr().err
+    assert not (tmp_path / "MISSING").exists()
 
 
 def _never(*args, **kw):

@@ -30,6 +30,7 @@ starts again from its beginning, so a job must be safe to rerun (a training resu
 folder, zipdpl/experiment.py). docs/cluster.md says how to start a cluster.
 """
 
+import importlib.util
 import multiprocessing as mp
 import os
 import socket
@@ -243,6 +244,19 @@ def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT_S):
         ) from None
 
 
+NO_RAY = (
+    f"--cluster needs Ray, which is not installed here: pip install -r {REQUIREMENTS} "
+    "(the pinned Ray of this repository; `make test` installs it)"
+)
+
+
+def check_ray_installed():
+    """Refuse, with the install command, where Ray is missing: without importing it (seconds),
+    so that a command refuses before its work (collecting demos, training) rather than after."""
+    if importlib.util.find_spec("ray") is None:
+        raise ValueError(NO_RAY)
+
+
 def import_ray(local: bool):
     """Ray, imported now (never at zipdpl's import); refused with the install command if
     missing. ``local``: this process will start a local instance, which must listen on
@@ -252,10 +266,7 @@ def import_ray(local: bool):
     try:
         import ray
     except ImportError:
-        raise ValueError(
-            f"--cluster needs Ray, which is not installed here: pip install -r {REQUIREMENTS} "
-            "(the pinned Ray of this repository; `make test` installs it)"
-        ) from None
+        raise ValueError(NO_RAY) from None
     return ray
 
 
@@ -283,6 +294,7 @@ class RayCluster:
         self.kind, self.address = parse_cluster(address)
         if not isinstance(cpus, int) or cpus < 1:
             raise ValueError(f"cpus: expected an integer >= 1 (CPUs per job), got {cpus!r}")
+        check_ray_installed()
         self.cpus, self.gpus, self.retries = cpus, gpus, retries
         self.ray = None
         self.started = False  # this object started Ray (and shuts it down)
