@@ -121,6 +121,7 @@ def test_checkpoint_names_its_model(demos, tmp_path):
         "tactile_output": "reading",
         "tactile_step_range": 1.0,
         "decoder_features": False,
+        "tactile_reading_head": False,
     }
     recipe = load_checkpoint(tiny_checkpoint(demos, tmp_path / "r", epochs=1))
     assert recipe["config"]["joint_output"] == "step" and checkpoint_name(recipe) == "D" + "".join(
@@ -134,3 +135,4 @@ def test_checkpoint_names_its_model(demos, tmp_path):
     assert model_from_checkpoint(load_checkpoint(SHIPPED))[0].cfg.tactile_output == "reading"
     # and before decoder_features its image decoder read the weighted maps alone
     assert not model_from_checkpoint(load_checkpoint(SHIPPED))[0].cfg.decoder_features
+    assert not model_from_checkpoint(load_checkpoint(SHIPPED))[0].cfg.tactile_reading_head

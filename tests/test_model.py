@@ -195,6 +195,46 @@ def test_decoder_features_add_the_maps_as_they_are():
         dataclasses.replace(cfg, decoder_features=True, heatmap_weighting=False)
 
 
+@pytest.mark.parametrize("variant", "DE")
+def test_tactile_reading_head_is_the_reading_form_beside_the_step(variant):
+    """``tactile_reading_head``: the second decoder's output is what the paper's reading form
+    predicts with that decoder's weights, the prediction what the step form alone predicts (the
+    same weights otherwise); the loss's g_p is the sum of the two squared errors, by numpy."""
+    from zipdpl.losses import combined_loss
+
+    torch.manual_seed(0)
+    step = small(variant, tactile_output="step")
+    both = DeepPredictiveModel(dataclasses.replace(step, tactile_reading_head=True)).eval()
+    state = both.state_dict()
+    aux = {n: v for n, v in state.items() if n.startswith("tactile_reading_decoder.")}
+    assert aux  # a decoder of its own
+    rest = {n: v for n, v in state.items() if n not in aux}
+    alone = DeepPredictiveModel(step).eval()
+    alone.load_state_dict(rest)
+    paper = DeepPredictiveModel(small(variant)).eval()  # the reading form
+    paper.load_state_dict({**rest, **{n.replace("tactile_reading_", "tactile_"): v
+                                      for n, v in aux.items()}})  # fmt: skip
+    x = inputs(step)
+    with torch.no_grad():
+        out = both(*x)
+        torch.testing.assert_close(out.tactile_reading, paper(*x).tactile, atol=1e-6, rtol=0)
+        torch.testing.assert_close(out.tactile, alone(*x).tactile, atol=1e-6, rtol=0)
+        assert alone(*x).tactile_reading is None
+        one = both.step(x[0][:, 0], x[1][:, 0], x[2][:, 0])
+        torch.testing.assert_close(one.tactile_reading, out.tactile_reading[:, 0], atol=1e-6,
+                                   rtol=0)  # fmt: skip
+        lt = combined_loss(out, *x, alpha=0.1, smt=both.smt)
+    target = x[1][:, 1:].numpy().astype(np.float64)
+    want = sum(
+        np.mean((p[:, :-1].numpy().astype(np.float64) - target) ** 2)
+        for p in (out.tactile, out.tactile_reading)
+    )
+    assert lt.tactile.item() == pytest.approx(want, rel=1e-5)
+    for bad in (dict(), dict(use_tactile=False, tactile_output="step")):
+        with pytest.raises(ValueError, match="tactile_reading_head: .*tactile_output='step'"):
+            ModelConfig(tactile_reading_head=True, **bad)
+
+
 def test_paper_sizes_and_parameter_counts():
     """Each variant at the paper's sizes has exactly the trainable parameters docs/model.md
     gives (its line "Parameters (trainable): A 54,243; B ...")."""

@@ -60,6 +60,7 @@ ABSENT_CONFIG = {
     "tactile_output": "reading",
     "tactile_step_range": 1.0,
     "decoder_features": False,
+    "tactile_reading_head": False,
 }
 """ModelConfig fields added after checkpoints were saved, and what a checkpoint without one did
 (before ``joint_output`` there was only the paper's angle output; before ``tactile_output``, the

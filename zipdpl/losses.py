@@ -39,7 +39,9 @@ class LossTerms:
     image: torch.Tensor
     """g_i, the image prediction error."""
     tactile: torch.Tensor | None
-    """g_p, the tactility prediction error; None for variants without tactility."""
+    """g_p, the tactility prediction error; None for variants without tactility. With
+    ``ModelConfig.tactile_reading_head`` (not in the paper) the second decoder's reading error
+    is added to it."""
     joints: torch.Tensor
     """g_a (cross-entropy over SMT bins) or, without SMT, the MSE of the joint values."""
     points: torch.Tensor
@@ -154,6 +156,8 @@ def combined_loss(
                 "tactile: the model predicted tactility; expected the target, got None"
             )
         g_p = tactile_loss(out.tactile[:, :-1], tactile[:, 1:])
+        if out.tactile_reading is not None:  # not in the paper: the second decoder's reading
+            g_p = g_p + tactile_loss(out.tactile_reading[:, :-1], tactile[:, 1:])
     code = joints[:, 1:]  # (B, T-1, M): a_{t+1}, what the head's value y should be
     if out.step_origin is not None:  # joint_output="step" (not in the paper): y codes the step
         code = step_code(code, out.step_origin[:, :-1], out.step_range)

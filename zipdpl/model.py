@@ -86,6 +86,13 @@ class ModelConfig:
     """With tactile_output="step": the width of the changes the decoder can express, in scaled
     units: 1 covers changes of +-0.5 (the demos' largest per tick and taxel: 0.6 at the 99th
     percentile, onsets of contact)."""
+    tactile_reading_head: bool = False
+    """Not in the paper; with tactile_output="step": a second tactile decoder, on the same
+    tactile code of the LSTM, predicts the reading at t+1 itself (the paper's form), and its
+    error joins the loss beside the step's (``losses.combined_loss``: g_p + g_p,reading). The
+    prediction stays the step's. The reading asks the shared layers to carry where the contact
+    is, which the step, a nudge of the present reading, does not (docs/research-log.md, "The
+    change of the reading with the recipe's heatmaps")."""
     joint_output: str = "step"
     """What the joint head predicts. "step" (this project's recipe, not in the paper): the step
     from the present joints, a^_{t+1} = a_t + step_range x (y - 0.5), where y in [0, 1] is what
@@ -122,6 +129,11 @@ class ModelConfig:
                 f"tactile_output: expected 'reading' or 'step', got {self.tactile_output!r}"
             )
         check_positive_float("tactile_step_range", self.tactile_step_range)
+        if self.tactile_reading_head and not (self.use_tactile and self.tactile_output == "step"):
+            raise ValueError(
+                "tactile_reading_head: the second decoder predicts the reading beside the step; "
+                "expected use_tactile=True and tactile_output='step'"
+            )
         if self.decoder_features and not self.heatmap_weighting:
             raise ValueError(
                 "decoder_features: the unweighted feature maps beside the weighted ones need "
@@ -207,11 +219,14 @@ class ModelOutput:
     """(B, T, K, 2) predicted attention points for t+1."""
     state: tuple
     """The LSTM state (h, c), each (1, B, hidden), after the last step."""
+    tactile_reading: torch.Tensor | None = None
+    """(B, T, 6, 4, 4) with ``ModelConfig.tactile_reading_head`` (not in the paper): the second
+    decoder's reading at t+1, in [0, 1], a training target only; else None."""
 
     #: the fields with a time axis (``step`` drops it; zipdpl/bench.py stacks steps along it)
     PER_TICK = (
         "image", "tactile", "joints", "joint_logits", "joint_code", "step_origin", "points",
-        "predicted_points",
+        "predicted_points", "tactile_reading",
     )  # fmt: skip
 
 
@@ -245,6 +260,10 @@ class DeepPredictiveModel(nn.Module):
             self.tactile_encoder = make_tactile_encoder(cfg.tactile_encoder, cfg.tactile_features)
             self.tactile_decoder = make_tactile_decoder(cfg.tactile_encoder, cfg.tactile_features)
             self.tactile_head = nn.Linear(cfg.hidden, cfg.tactile_features)
+            if cfg.tactile_reading_head:  # not in the paper: the reading beside the step
+                self.tactile_reading_decoder = make_tactile_decoder(
+                    cfg.tactile_encoder, cfg.tactile_features
+                )
 
         # --- recurrent block (LSTM) and prediction heads ---
         n_in = 2 * k + cfg.joints + (cfg.tactile_features if cfg.use_tactile else 0)
@@ -356,11 +375,13 @@ class DeepPredictiveModel(nn.Module):
         pred_joints = self.joints_from_code(code, joints)  # (B, T, M)
         origin = joints if cfg.joint_output == "step" else None
         predicted_points = torch.sigmoid(self.points_head(h)).reshape(b, t, k, 2)  # (B, T, K, 2)
-        pred_tactile = None
+        pred_tactile = reading = None
         if cfg.use_tactile:
             z = torch.tanh(self.tactile_head(h)).reshape(n, -1)  # (N, D_p)
             y = self.tactile_decoder(z).reshape(b, t, CHANNELS, ROWS, COLS)  # in [0, 1]
             pred_tactile = self.tactile_from_code(y, tactile)  # (B, T, 6, 4, 4)
+            if cfg.tactile_reading_head:  # not in the paper: the reading itself, (B, T, 6, 4, 4)
+                reading = self.tactile_reading_decoder(z).reshape(b, t, CHANNELS, ROWS, COLS)
 
         # Image prediction: heatmaps of the predicted points weight the encoder's feature maps.
         if cfg.heatmap_weighting:
@@ -387,6 +408,7 @@ class DeepPredictiveModel(nn.Module):
             points=points.reshape(b, t, k, 2),
             predicted_points=predicted_points,
             state=state,
+            tactile_reading=reading,
         )
 
     def joints_from_code(self, code, joints):
