@@ -852,6 +852,8 @@ def test_a_finished_averaging_run_releases_either_arm_without_training(demos, tm
         got = load_checkpoint(out)["model"]
         assert all(torch.equal(got[k], v) for k, v in ckpt[key].items()), weights
     assert (run / "log.jsonl").read_bytes() == log  # no epoch trained
+    assert _train([*argv, "--resume", "--release-weights", "last"]) == 2  # nothing to write to
+    assert "expected --release PATH beside it" in capsys.readouterr().err
     assert not all(torch.equal(ckpt["model"][k], v) for k, v in ckpt["weights_in_training"].items())
 
 

@@ -204,6 +204,11 @@ def main(argv: list[str] | None = None, hooks: Hooks | None = None, p=None, make
             hooks = make_hooks(tc, a)
         if a.release:
             check_release(a.release, ckpt_path)
+        elif a.release_weights != "kept":
+            raise ValueError(
+                f"--release-weights {a.release_weights}: says which weights --release writes; "
+                "expected --release PATH beside it"
+            )
         with run_lock(out):  # held from the folder's check to the run's end (zipdpl/runlock.py)
             if not a.resume:
                 check_fresh_run(out, a.overwrite)
