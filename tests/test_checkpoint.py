@@ -121,6 +121,7 @@ def test_checkpoint_names_its_model(demos, tmp_path):
         "tactile_output": "reading",
         "tactile_step_range": 1.0,
         "decoder_features": False,
+        "decoder_features_detached": False,
         "tactile_reading_head": False,
     }
     recipe = load_checkpoint(tiny_checkpoint(demos, tmp_path / "r", epochs=1))

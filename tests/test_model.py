@@ -195,6 +195,44 @@ def test_decoder_features_add_the_maps_as_they_are():
         dataclasses.replace(cfg, decoder_features=True, heatmap_weighting=False)
 
 
+def test_decoder_features_detached_keeps_the_image_and_cuts_its_gradient():
+    """``decoder_features_detached``: the same image as ``decoder_features`` with the same
+    weights, but the image error reaches the shared CNN only through the weighted maps. With the
+    decoder's weights on the weighted half zeroed, the image's gradient on the CNN is exactly
+    zero detached and not otherwise, while the decoder's weights on the maps as they are still
+    learn; with all weights the CNN still gets the weighted maps' part, not the joined sum."""
+    torch.manual_seed(0)
+    cfg = dataclasses.replace(small("D"), decoder_features=True)
+    joined = DeepPredictiveModel(cfg).eval()
+    detached = DeepPredictiveModel(dataclasses.replace(cfg, decoder_features_detached=True)).eval()
+    detached.load_state_dict(joined.state_dict())
+    x = inputs(cfg)
+    k = cfg.num_points
+
+    def cnn_grads(model):
+        model.zero_grad()
+        model(*x).image.square().sum().backward()
+        return [p.grad.clone() for p in (*model.trunk.parameters(), *model.maps.parameters())]
+
+    with torch.no_grad():
+        torch.testing.assert_close(detached(*x).image, joined(*x).image, atol=0, rtol=0)
+    g_joined, g_detached = cnn_grads(joined), cnn_grads(detached)
+    assert detached.image_decoder[0].weight.grad[k:].abs().max() > 0  # the decoder still learns
+    # the part through the maps as they are alone: the weighted half's decoder weights zeroed
+    state = {n: v.clone() for n, v in joined.state_dict().items()}
+    state["image_decoder.0.weight"][:k] = 0
+    as_is_only = DeepPredictiveModel(cfg).eval()
+    as_is_only.load_state_dict(state)
+    assert all(g.abs().max() > 1e-6 for g in cnn_grads(as_is_only))
+    detached.load_state_dict(state)
+    assert all(g.abs().max() == 0 for g in cnn_grads(detached))
+    # with all weights the weighted maps still carry the image's gradient, the as-is ones not
+    for g_d, g_j in zip(g_detached, g_joined, strict=True):
+        assert g_d.abs().max() > 1e-6 and (g_d - g_j).abs().max() > 1e-6
+    with pytest.raises(ValueError, match="decoder_features_detached: .* decoder_features=True"):
+        dataclasses.replace(small("D"), decoder_features_detached=True)
+
+
 @pytest.mark.parametrize("variant", "DE")
 def test_tactile_reading_head_is_the_reading_form_beside_the_step(variant):
     """``tactile_reading_head``: the second decoder's output is what the paper's reading form

@@ -48,7 +48,13 @@ def test_shipped_checkpoint_loads_as_model_d():
         assert ck["train_config"][k] == ABSENT_MEANS[k], k
     # the model is ModelConfig's default: the recipe's D, with the step output
     # every field stored but those added after it was trained, which read as what it did
-    added = {"tactile_output", "tactile_step_range", "decoder_features", "tactile_reading_head"}
+    added = {
+        "tactile_output",
+        "tactile_step_range",
+        "decoder_features",
+        "decoder_features_detached",
+        "tactile_reading_head",
+    }
     assert set(ModelConfig().__dict__) - set(ck["config"]) == added
     assert added <= set(ABSENT_CONFIG)
     assert config_from_dict(ck["config"]) == ModelConfig()

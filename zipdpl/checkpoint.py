@@ -60,12 +60,13 @@ ABSENT_CONFIG = {
     "tactile_output": "reading",
     "tactile_step_range": 1.0,
     "decoder_features": False,
+    "decoder_features_detached": False,
     "tactile_reading_head": False,
 }
 """ModelConfig fields added after checkpoints were saved, and what a checkpoint without one did
 (before ``joint_output`` there was only the paper's angle output; before ``tactile_output``, the
 reading itself, where ``tactile_step_range`` is not read; before ``decoder_features``, the
-weighted maps alone)."""
+weighted maps alone, and nothing to detach)."""
 
 
 def config_from_dict(d: dict) -> ModelConfig:

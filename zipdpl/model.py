@@ -63,6 +63,12 @@ class ModelConfig:
     the points still shape the image (with heatmap_weighting). The paper's decoder sees the
     weighted maps only, which leaves it four discs to draw from (docs/research-log.md,
     "What bounds the image")."""
+    decoder_features_detached: bool = False
+    """Not in the paper; with decoder_features: the maps as they are reach the decoder without
+    their gradient, so the image error (g_i) shapes the shared CNN only through the weighted maps,
+    as in the paper, while the decoder still draws the scene from them. It asks whether
+    decoder_features costs the closed loop through the shared layers (docs/research-log.md, "The
+    feature maps beside the weighted ones, detached")."""
     use_smt: bool = True
     """Predict joints through the softmax transformation (else as values with an MSE loss)."""
     bins: int = 1000
@@ -138,6 +144,11 @@ class ModelConfig:
             raise ValueError(
                 "decoder_features: the unweighted feature maps beside the weighted ones need "
                 "heatmap_weighting=True (without it the decoder already sees them as they are)"
+            )
+        if self.decoder_features_detached and not self.decoder_features:
+            raise ValueError(
+                "decoder_features_detached: detaches the maps as they are beside the weighted "
+                "ones; expected decoder_features=True"
             )
 
     def differences(self, base: "ModelConfig | None" = None) -> dict:
@@ -387,8 +398,13 @@ class DeepPredictiveModel(nn.Module):
         if cfg.heatmap_weighting:
             maps = heatmap(predicted_points.reshape(n, k, 2), self.feature_size, cfg.heatmap_width)
             weighted = features * maps  # (N, K, 16, 16)
-            # not in the paper (decoder_features): the maps as they are beside: (N, 2K, 16, 16)
-            features = torch.cat([weighted, features], 1) if cfg.decoder_features else weighted
+            # not in the paper (decoder_features): the maps as they are beside: (N, 2K, 16, 16),
+            # without their gradient with decoder_features_detached
+            if cfg.decoder_features:
+                as_is = features.detach() if cfg.decoder_features_detached else features
+                features = torch.cat([weighted, as_is], 1)
+            else:
+                features = weighted
         features = features.contiguous(memory_format=torch.channels_last)
         pred_image = self.image_decoder(features).contiguous()  # (N, 3, H, W)
         pred_image = pred_image.reshape(b, t, 3, s, s)  # (B, T, 3, H, W)
