@@ -123,6 +123,7 @@ def test_checkpoint_names_its_model(demos, tmp_path):
         "decoder_features": False,
         "decoder_features_detached": False,
         "tactile_reading_head": False,
+        "tactile_step_detached": False,
     }
     recipe = load_checkpoint(tiny_checkpoint(demos, tmp_path / "r", epochs=1))
     assert recipe["config"]["joint_output"] == "step" and checkpoint_name(recipe) == "D" + "".join(

@@ -273,6 +273,50 @@ def test_tactile_reading_head_is_the_reading_form_beside_the_step(variant):
             ModelConfig(tactile_reading_head=True, **bad)
 
 
+@pytest.mark.parametrize("variant", "DE")
+def test_tactile_step_detached_trains_the_shared_layers_as_the_paper(variant):
+    """``tactile_step_detached``: the predictions are those of ``tactile_reading_head`` alone, and
+    the combined loss's gradient on every parameter but the step's decoder is exactly that of the
+    paper's reading form (its decoder the second one; the same weights otherwise): the shared
+    layers learn as the paper's model does. Without the detach they do not; the step's decoder
+    still learns."""
+    from zipdpl.losses import combined_loss
+
+    torch.manual_seed(0)
+    head = small(variant, tactile_output="step", tactile_reading_head=True)
+    attached = DeepPredictiveModel(head).train()
+    detached = DeepPredictiveModel(dataclasses.replace(head, tactile_step_detached=True)).train()
+    detached.load_state_dict(attached.state_dict())
+    state = attached.state_dict()
+    paper = DeepPredictiveModel(small(variant)).train()  # the reading form
+    paper.load_state_dict({
+        n.replace("tactile_reading_", "tactile_"): v
+        for n, v in state.items() if not n.startswith("tactile_decoder.")
+    })  # fmt: skip
+    x = inputs(head)
+
+    def grads(model):
+        model.zero_grad()
+        combined_loss(model(*x), *x, alpha=0.1, smt=model.smt).total.backward()
+        return {n: p.grad.clone() for n, p in model.named_parameters()}
+
+    with torch.no_grad():
+        a, d = attached(*x), detached(*x)
+        torch.testing.assert_close(d.tactile, a.tactile, atol=0, rtol=0)
+        torch.testing.assert_close(d.tactile_reading, a.tactile_reading, atol=0, rtol=0)
+    g_paper, g_det, g_att = grads(paper), grads(detached), grads(attached)
+    shared = [n for n in g_det if not n.startswith("tactile_decoder.")]
+    assert "lstm.weight_hh_l0" in shared and "tactile_head.weight" in shared
+    for n in shared:
+        want = g_paper[n.replace("tactile_reading_", "tactile_")]
+        torch.testing.assert_close(g_det[n], want, atol=1e-7, rtol=1e-5, msg=n)
+    assert (g_att["tactile_head.weight"] - g_det["tactile_head.weight"]).abs().max() > 1e-6
+    own = [n for n in g_det if n.startswith("tactile_decoder.")]
+    assert own and all(g_det[n].abs().max() > 0 for n in own)  # the step's decoder learns
+    with pytest.raises(ValueError, match="tactile_step_detached: .*tactile_reading_head=True"):
+        ModelConfig(tactile_output="step", tactile_step_detached=True)
+
+
 def test_paper_sizes_and_parameter_counts():
     """Each variant at the paper's sizes has exactly the trainable parameters docs/model.md
     gives (its line "Parameters (trainable): A 54,243; B ...")."""

@@ -54,6 +54,7 @@ def test_shipped_checkpoint_loads_as_model_d():
         "decoder_features",
         "decoder_features_detached",
         "tactile_reading_head",
+        "tactile_step_detached",
     }
     assert set(ModelConfig().__dict__) - set(ck["config"]) == added
     assert added <= set(ABSENT_CONFIG)

@@ -62,6 +62,7 @@ ABSENT_CONFIG = {
     "decoder_features": False,
     "decoder_features_detached": False,
     "tactile_reading_head": False,
+    "tactile_step_detached": False,
 }
 """ModelConfig fields added after checkpoints were saved, and what a checkpoint without one did
 (before ``joint_output`` there was only the paper's angle output; before ``tactile_output``, the

@@ -99,6 +99,12 @@ class ModelConfig:
     prediction stays the step's. The reading asks the shared layers to carry where the contact
     is, which the step, a nudge of the present reading, does not (docs/research-log.md, "The
     change of the reading with the recipe's heatmaps")."""
+    tactile_step_detached: bool = False
+    """Not in the paper; with tactile_reading_head: the step's decoder reads the tactile code
+    without its gradient, so the shared layers learn from the reading's error alone, as the
+    paper's model does, and the change of the reading is predicted from what they learn for it.
+    It asks whether the change of the reading costs the closed loop through the shared layers
+    (docs/research-log.md, "The change of the reading, detached")."""
     joint_output: str = "step"
     """What the joint head predicts. "step" (this project's recipe, not in the paper): the step
     from the present joints, a^_{t+1} = a_t + step_range x (y - 0.5), where y in [0, 1] is what
@@ -139,6 +145,11 @@ class ModelConfig:
             raise ValueError(
                 "tactile_reading_head: the second decoder predicts the reading beside the step; "
                 "expected use_tactile=True and tactile_output='step'"
+            )
+        if self.tactile_step_detached and not self.tactile_reading_head:
+            raise ValueError(
+                "tactile_step_detached: the shared layers then learn from the second decoder's "
+                "reading alone; expected tactile_reading_head=True"
             )
         if self.decoder_features and not self.heatmap_weighting:
             raise ValueError(
@@ -389,7 +400,9 @@ class DeepPredictiveModel(nn.Module):
         pred_tactile = reading = None
         if cfg.use_tactile:
             z = torch.tanh(self.tactile_head(h)).reshape(n, -1)  # (N, D_p)
-            y = self.tactile_decoder(z).reshape(b, t, CHANNELS, ROWS, COLS)  # in [0, 1]
+            # not in the paper (tactile_step_detached): the step's decoder without z's gradient
+            z_step = z.detach() if cfg.tactile_step_detached else z
+            y = self.tactile_decoder(z_step).reshape(b, t, CHANNELS, ROWS, COLS)  # in [0, 1]
             pred_tactile = self.tactile_from_code(y, tactile)  # (B, T, 6, 4, 4)
             if cfg.tactile_reading_head:  # not in the paper: the reading itself, (B, T, 6, 4, 4)
                 reading = self.tactile_reading_decoder(z).reshape(b, t, CHANNELS, ROWS, COLS)
