@@ -200,7 +200,8 @@ def test_decoder_features_detached_keeps_the_image_and_cuts_its_gradient():
     weights, but the image error reaches the shared CNN only through the weighted maps. With the
     decoder's weights on the weighted half zeroed, the image's gradient on the CNN is exactly
     zero detached and not otherwise, while the decoder's weights on the maps as they are still
-    learn; with all weights the CNN still gets the weighted maps' part, not the joined sum."""
+    learn; with all weights the CNN's gradient is the joined model's less the part through the
+    maps as they are, computed apart from the decoder input's gradient on those channels."""
     torch.manual_seed(0)
     cfg = dataclasses.replace(small("D"), decoder_features=True)
     joined = DeepPredictiveModel(cfg).eval()
@@ -219,16 +220,35 @@ def test_decoder_features_detached_keeps_the_image_and_cuts_its_gradient():
     g_joined, g_detached = cnn_grads(joined), cnn_grads(detached)
     assert detached.image_decoder[0].weight.grad[k:].abs().max() > 0  # the decoder still learns
     # the part through the maps as they are alone: the weighted half's decoder weights zeroed
-    state = {n: v.clone() for n, v in joined.state_dict().items()}
+    state_all = {n: v.clone() for n, v in joined.state_dict().items()}
+    state = {n: v.clone() for n, v in state_all.items()}
     state["image_decoder.0.weight"][:k] = 0
     as_is_only = DeepPredictiveModel(cfg).eval()
     as_is_only.load_state_dict(state)
     assert all(g.abs().max() > 1e-6 for g in cnn_grads(as_is_only))
     detached.load_state_dict(state)
     assert all(g.abs().max() == 0 for g in cnn_grads(detached))
-    # with all weights the weighted maps still carry the image's gradient, the as-is ones not
-    for g_d, g_j in zip(g_detached, g_joined, strict=True):
-        assert g_d.abs().max() > 1e-6 and (g_d - g_j).abs().max() > 1e-6
+    # with all weights: detached = joined less the part through the as-is channels, that part
+    # computed apart by backpropagating the decoder input's gradient on those channels alone
+    joined.load_state_dict(state_all)
+    seen = {}
+
+    def keep_input(module, inputs, output):  # returns None: the output stays as it is
+        seen["in"] = inputs[0]
+
+    hook = joined.image_decoder[0].register_forward_hook(keep_input)
+    loss = joined(*x).image.square().sum()
+    hook.remove()
+    cnn = [*joined.trunk.parameters(), *joined.maps.parameters()]
+    (g_in,) = torch.autograd.grad(loss, seen["in"], retain_graph=True)  # (N, 2K, 16, 16)
+    as_is_part = torch.autograd.grad(
+        seen["in"], cnn, grad_outputs=torch.cat([torch.zeros_like(g_in[:, :k]), g_in[:, k:]], 1)
+    )
+    for g_d, g_j, g_a in zip(g_detached, g_joined, as_is_part, strict=True):
+        assert g_a.abs().max() > 1e-6  # the as-is channels do carry gradient when joined
+        # float32 sums in another order: measured 2e-6 of the largest gradient here
+        scale = g_j.abs().max().item()
+        torch.testing.assert_close(g_d, g_j - g_a, atol=1e-5 * scale, rtol=0)
     with pytest.raises(ValueError, match="decoder_features_detached: .* decoder_features=True"):
         dataclasses.replace(small("D"), decoder_features_detached=True)
 
