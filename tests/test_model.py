@@ -337,6 +337,65 @@ def test_tactile_step_detached_trains_the_shared_layers_as_the_paper(variant):
         ModelConfig(tactile_output="step", tactile_step_detached=True)
 
 
+#: the settings that add weights not in the paper
+EXTRAS = {
+    "reading head": dict(tactile_output="step", tactile_reading_head=True),
+    "reading head, step detached": dict(
+        tactile_output="step", tactile_reading_head=True, tactile_step_detached=True
+    ),
+    "decoder features": dict(decoder_features=True),
+}
+
+
+@pytest.mark.parametrize(
+    "variant, extra",
+    [(v, e) for e in EXTRAS for v in ("BDE" if e == "decoder features" else "DE")],
+)
+def test_settings_not_in_the_paper_leave_its_initial_weights(variant, extra):
+    """A setting that adds weights draws them after the paper's: under one seed, every weight of
+    the variant's own form starts the same with the setting and without it (the reading's
+    decoder as the form's tactile decoder, the decoder's rows for the weighted maps as its first
+    layer), so two settings compare seed by seed. The added weights are drawn as a fresh layer's
+    (uniform within 1 / sqrt(fan-in)), not copied, and the parameters keep the order that older
+    runs' optimizer states hold."""
+    torch.manual_seed(0)
+    form = DeepPredictiveModel(small(variant)).state_dict()
+    torch.manual_seed(0)
+    model = DeepPredictiveModel(small(variant, **EXTRAS[extra]))
+    got, k = model.state_dict(), model.cfg.num_points
+    reading = "tactile_reading_head" in EXTRAS[extra]
+    for name, want in form.items():
+        if reading and name.startswith("tactile_decoder."):
+            name = name.replace("tactile_", "tactile_reading_", 1)
+        w = got[name]
+        if name == "image_decoder.0.weight" and extra == "decoder features":
+            w = w[:k]  # (K, c2, 4, 4): the weighted maps' rows
+        assert torch.equal(w, want), name
+    if reading:  # the step's decoder: drawn on its own, not the reading's
+        step = {n: v for n, v in got.items() if n.startswith("tactile_decoder.")}
+        assert step and all(
+            v.shape == got[n.replace("tactile_", "tactile_reading_", 1)].shape
+            for n, v in step.items()
+        )
+        assert not any(
+            torch.equal(v, got[n.replace("tactile_", "tactile_reading_", 1)])
+            for n, v in step.items()
+        )
+        names = [n.split(".")[0] for n, _ in model.named_parameters()]
+        assert (
+            names.index("tactile_decoder")
+            < names.index("tactile_head")
+            < names.index("tactile_reading_decoder")
+            < names.index("lstm")
+        )
+    else:
+        as_is = got["image_decoder.0.weight"][k:]  # (K, c2, 4, 4)
+        bound = 1 / np.sqrt(as_is.shape[1] * 16)  # ConvTranspose2d's fan-in: c2 x 4 x 4
+        assert as_is.abs().max() <= bound
+        assert as_is.std().item() == pytest.approx(bound / np.sqrt(3), rel=0.15)  # uniform's
+        assert not torch.equal(as_is, got["image_decoder.0.weight"][:k])
+
+
 def test_paper_sizes_and_parameter_counts():
     """Each variant at the paper's sizes has exactly the trainable parameters docs/model.md
     gives (its line "Parameters (trainable): A 54,243; B ...")."""

@@ -543,3 +543,27 @@ def test_weight_average_longer_than_the_run_is_refused(demos, tmp_path):
         train(tiny_config(demos, tmp_path, epochs=3, average_epochs=4), progress_bar=False)
     with pytest.raises(ValueError, match="average_epochs"):
         train(tiny_config(demos, tmp_path, epochs=3, average_epochs=-1), progress_bar=False)
+
+
+@pytest.mark.parametrize("variant", "DE")
+def test_the_detached_step_trains_the_papers_model_seed_by_seed(demos, tmp_path, variant):
+    """With the change of the reading detached beside the reading's decoder, a training seed
+    gives the paper's reading-form model of that seed: its shared layers and the reading's
+    decoder end a three-epoch run where the reading form's run of the same seed ends (its own
+    tactile decoder in the reading's place), to float32 noise. Without the detach the shared
+    layers go elsewhere. The initial weights (zipdpl/model.py, ``_draw_extras``) make the pair."""
+    step = {"tactile_output": "step", "tactile_reading_head": True}
+    runs = {}
+    for name, extra in (("form", {}), ("detached", {**step, "tactile_step_detached": True}),
+                        ("joined", step)):  # fmt: skip
+        tc = tiny_config(demos, tmp_path / name, variant, epochs=3)
+        tc = dataclasses_replace(tc, overrides={**tc.overrides, **extra})
+        runs[name] = load_checkpoint(train(tc, progress_bar=False)[1])["model"]
+    form = {n.replace("tactile_decoder.", "tactile_reading_decoder."): v
+            for n, v in runs["form"].items()}  # fmt: skip
+    shared = [n for n in runs["detached"] if not n.startswith("tactile_decoder.")]
+    assert set(shared) == set(form) and "lstm.weight_hh_l0" in shared
+    for n in shared:
+        torch.testing.assert_close(runs["detached"][n], form[n], atol=1e-6, rtol=0, msg=n)
+    far = max((runs["joined"][n] - form[n]).abs().max().item() for n in shared)
+    assert far > 1e-4

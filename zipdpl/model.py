@@ -24,6 +24,7 @@ Two entry points that agree (a test checks it to 1e-5):
   for closed-loop control at 20 Hz.
 """
 
+import math
 from dataclasses import dataclass, fields, replace
 
 import torch
@@ -277,15 +278,24 @@ class DeepPredictiveModel(nn.Module):
             layers=[conv1, conv2, self.maps],
         )
 
+        # Plumbing: the modules that are not in the paper draw their initial weights after all of
+        # the paper's (``_draw_extras``), so that one training seed starts the paper's modules
+        # from the same weights whatever the settings: two settings then compare seed by seed.
         # --- tactility data processing (paper: CNN; model E: FC) ---
         if cfg.use_tactile:
             self.tactile_encoder = make_tactile_encoder(cfg.tactile_encoder, cfg.tactile_features)
-            self.tactile_decoder = make_tactile_decoder(cfg.tactile_encoder, cfg.tactile_features)
-            self.tactile_head = nn.Linear(cfg.hidden, cfg.tactile_features)
-            if cfg.tactile_reading_head:  # not in the paper: the reading beside the step
-                self.tactile_reading_decoder = make_tactile_decoder(
+            if cfg.tactile_reading_head:
+                # not in the paper: the reading's decoder takes the paper's decoder's draws (it
+                # predicts what the paper's predicts); the step's beside it is drawn last
+                self.register_module("tactile_decoder", None)  # keeps the parameters' order
+                reading_decoder = make_tactile_decoder(cfg.tactile_encoder, cfg.tactile_features)
+            else:
+                self.tactile_decoder = make_tactile_decoder(
                     cfg.tactile_encoder, cfg.tactile_features
                 )
+            self.tactile_head = nn.Linear(cfg.hidden, cfg.tactile_features)
+            if cfg.tactile_reading_head:
+                self.tactile_reading_decoder = reading_decoder
 
         # --- recurrent block (LSTM) and prediction heads ---
         n_in = 2 * k + cfg.joints + (cfg.tactile_features if cfg.use_tactile else 0)
@@ -298,16 +308,36 @@ class DeepPredictiveModel(nn.Module):
             self.joint_head = nn.Linear(cfg.hidden, cfg.joints)
 
         # --- image prediction (paper: heatmaps x feature maps -> transposed CNN) ---
-        k_in = 2 * k if cfg.decoder_features else k  # the weighted maps [and the maps as is]
+        first = nn.ConvTranspose2d(k, c2, 4, stride=2, padding=1)  # (N, c2, 32, 32)
+        if cfg.decoder_features:  # not in the paper: 2K input channels, the maps as is second
+            weighted = first
+            first = nn.utils.skip_init(nn.ConvTranspose2d, 2 * k, c2, 4, stride=2, padding=1)
+            with torch.no_grad():  # the weighted maps' rows: the paper's draws
+                first.weight[:k] = weighted.weight
+                first.bias.copy_(weighted.bias)
         self.image_decoder = nn.Sequential(
-            nn.ConvTranspose2d(k_in, c2, 4, stride=2, padding=1),  # (N, c2, 32, 32)
+            first,
             nn.ReLU(inplace=True),
             nn.ConvTranspose2d(c2, 3, 4, stride=2, padding=1),  # (N, 3, 64, 64)
             nn.Sigmoid(),
         )
+        self._draw_extras()
         # Plumbing: NHWC ("channels last") layout makes these small-channel convolutions about
         # 1.5-2x faster on CPU (docs/model.md); the layout changes no result.
         self.to(memory_format=torch.channels_last)
+
+    def _draw_extras(self) -> None:
+        """Plumbing: draw the initial weights of what is not in the paper, after the paper's."""
+        cfg, k = self.cfg, self.cfg.num_points
+        if cfg.use_tactile and cfg.tactile_reading_head:  # the step's decoder
+            self.tactile_decoder = make_tactile_decoder(cfg.tactile_encoder, cfg.tactile_features)
+        if cfg.decoder_features:  # the decoder's rows for the maps as they are
+            first = self.image_decoder[0]
+            as_is = torch.empty_like(first.weight[k:])  # (K, c2, 4, 4)
+            # ConvTranspose2d's own initialisation; its fan-in (c2 x 4 x 4) is that of the layer
+            nn.init.kaiming_uniform_(as_is, a=math.sqrt(5))
+            with torch.no_grad():
+                first.weight[k:] = as_is
 
     # ------------------------------------------------------------------------------------------
     def attention_maps(self, image: torch.Tensor) -> torch.Tensor:
