@@ -364,23 +364,21 @@ def test_settings_not_in_the_paper_leave_its_initial_weights(variant, extra):
     model = DeepPredictiveModel(small(variant, **EXTRAS[extra]))
     got, k = model.state_dict(), model.cfg.num_points
     reading = "tactile_reading_head" in EXTRAS[extra]
+
+    def reading_name(name):  # the reading decoder's name for a tactile decoder's weight
+        return name.replace("tactile_", "tactile_reading_", 1)
+
     for name, want in form.items():
         if reading and name.startswith("tactile_decoder."):
-            name = name.replace("tactile_", "tactile_reading_", 1)
+            name = reading_name(name)
         w = got[name]
         if name == "image_decoder.0.weight" and extra == "decoder features":
             w = w[:k]  # (K, c2, 4, 4): the weighted maps' rows
         assert torch.equal(w, want), name
     if reading:  # the step's decoder: drawn on its own, not the reading's
         step = {n: v for n, v in got.items() if n.startswith("tactile_decoder.")}
-        assert step and all(
-            v.shape == got[n.replace("tactile_", "tactile_reading_", 1)].shape
-            for n, v in step.items()
-        )
-        assert not any(
-            torch.equal(v, got[n.replace("tactile_", "tactile_reading_", 1)])
-            for n, v in step.items()
-        )
+        assert step and all(v.shape == got[reading_name(n)].shape for n, v in step.items())
+        assert not any(torch.equal(v, got[reading_name(n)]) for n, v in step.items())
         names = [n.split(".")[0] for n, _ in model.named_parameters()]
         assert (
             names.index("tactile_decoder")

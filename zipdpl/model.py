@@ -24,7 +24,6 @@ Two entry points that agree (a test checks it to 1e-5):
   for closed-loop control at 20 Hz.
 """
 
-import math
 from dataclasses import dataclass, fields, replace
 
 import torch
@@ -333,11 +332,11 @@ class DeepPredictiveModel(nn.Module):
             self.tactile_decoder = make_tactile_decoder(cfg.tactile_encoder, cfg.tactile_features)
         if cfg.decoder_features:  # the decoder's rows for the maps as they are
             first = self.image_decoder[0]
-            as_is = torch.empty_like(first.weight[k:])  # (K, c2, 4, 4)
-            # ConvTranspose2d's own initialisation; its fan-in (c2 x 4 x 4) is that of the layer
-            nn.init.kaiming_uniform_(as_is, a=math.sqrt(5))
+            # a layer of their own, initialised as torch initialises any (its fan-in, c2 x 4 x 4,
+            # is the whole layer's)
+            as_is = nn.ConvTranspose2d(k, first.out_channels, 4, stride=2, padding=1, bias=False)
             with torch.no_grad():
-                first.weight[k:] = as_is
+                first.weight[k:] = as_is.weight  # (K, c2, 4, 4)
 
     # ------------------------------------------------------------------------------------------
     def attention_maps(self, image: torch.Tensor) -> torch.Tensor:
