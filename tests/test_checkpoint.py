@@ -124,6 +124,8 @@ def test_checkpoint_names_its_model(demos, tmp_path):
         "decoder_features_detached": False,
         "tactile_reading_head": False,
         "tactile_step_detached": False,
+        "points_output": "points",
+        "points_step_range": 1.0,
     }
     recipe = load_checkpoint(tiny_checkpoint(demos, tmp_path / "r", epochs=1))
     assert recipe["config"]["joint_output"] == "step" and checkpoint_name(recipe) == "D" + "".join(

@@ -99,6 +99,38 @@ def test_bench_train_times_the_trainers_update_on_each_path(demos, monkeypatch):
         bench_train(paths=("float16",), data=demos)
 
 
+def test_bench_train_times_a_setting_of_the_model(demos, monkeypatch, capsys):
+    """``bench train --set FIELD=VALUE`` times the update of the model with that ModelConfig
+    field (as ``train --set``): the model the trainer's update receives has it, and its counted
+    work is that model's; a bad setting is refused by name before anything runs."""
+    import zipdpl.train as train_mod
+    from zipdpl.bench_train import bench_train, update_flops
+    from zipdpl.data import DemoDataset, find_demos
+
+    seen, real = [], train_mod.update
+
+    def spy(model, opt, batch, alpha, weights=None, forward=None, loss=None):
+        seen.append(model.cfg)
+        return real(model, opt, batch, alpha, weights, forward, loss)
+
+    monkeypatch.setattr(train_mod, "update", spy)
+    wide = {"conv_channels": (16, 32), "num_points": 2}
+    r = bench_train("D", repeats=1, paths=("float32",), data=demos, batch_size=2, window=8,
+                    matmul_n=64, overrides=wide)  # fmt: skip
+    assert {(c.conv_channels, c.num_points) for c in seen} == {((16, 32), 2)}
+    assert r["overrides"] == wide
+    ds = DemoDataset(find_demos(demos))
+    plain = update_flops("D", ds, 2, window=8)
+    assert r["update_gflop"] == pytest.approx(update_flops("D", ds, 2, 8, wide) / 1e9, abs=0.01)
+    assert update_flops("D", ds, 2, 8, wide) > 1.5 * plain
+    for bad, said in (["--set", "num_points=0"], "--set: num_points"), (
+        ["--set", "conv_channels"], "--set expects FIELD=VALUE"), (
+        ["--set", "num_points=8", "policy"], "--set: only bench train"):  # fmt: skip
+        with pytest.raises(SystemExit):
+            main(["bench", "train", *bad] if bad[-1] != "policy" else ["bench", *bad])
+        assert said in capsys.readouterr().err
+
+
 def test_a_bfloat16_run_trains_and_refuses_other_precisions(demos, tmp_path):
     from tiny import tiny_config
 

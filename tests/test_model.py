@@ -493,6 +493,49 @@ def test_the_tactile_step_output_is_the_present_reading_plus_the_decoded_change(
         )
 
 
+@pytest.mark.parametrize("variant", "AD")
+def test_the_points_step_output_is_the_present_points_plus_the_decoded_motion(variant):
+    """points_output="step": f^_{t+1} = f_t + points_step_range x (sigmoid(y) - 0.5), y the
+    points head's output, recomputed here from the model's own layers (the LSTM run by hand, in
+    float64); the paper's form gives sigmoid(y) itself; forward and step agree for both. The
+    start f_t carries no gradient: with the head silenced the prediction is f_t, and the image
+    CNN gets no gradient from it."""
+    torch.manual_seed(0)
+    for output, rng in (("step", 0.3), ("points", 1.0)):
+        cfg = small(variant, points_output=output, points_step_range=rng)
+        model = DeepPredictiveModel(cfg).eval()
+        image, tactile, joints = inputs(cfg, seed=3)
+        tac = tactile if cfg.use_tactile else None
+        with torch.no_grad():
+            out = model(image, tac, joints)
+            x, points, _ = model.encode(image, tac, joints)
+            h, _ = model.lstm(x)
+        k = cfg.num_points
+        w, bias = (v.detach().numpy().astype(np.float64) for v in model.points_head.parameters())
+        y = 1 / (1 + np.exp(-(h.numpy().astype(np.float64) @ w.T + bias)))  # (B, T, 2K)
+        y = y.reshape(B, T, k, 2)
+        f = points.numpy().astype(np.float64).reshape(B, T, k, 2)
+        want = f + rng * (y - 0.5) if output == "step" else y
+        np.testing.assert_allclose(out.predicted_points.numpy(), want, atol=1e-6, rtol=0)
+        last = None
+        for t in range(T):
+            last = model.step(image[:, t], tac if tac is None else tac[:, t], joints[:, t],
+                              last and last.state)  # fmt: skip
+            torch.testing.assert_close(
+                last.predicted_points, out.predicted_points[:, t], atol=1e-5, rtol=0
+            )
+    model = DeepPredictiveModel(small(variant, points_output="step"))
+    with torch.no_grad():
+        model.points_head.weight.zero_()
+        model.points_head.bias.zero_()
+    out = model(image, tac, joints)
+    torch.testing.assert_close(out.predicted_points, out.points, atol=0, rtol=0)
+    out.predicted_points.sum().backward()
+    for name, prm in model.named_parameters():
+        if name.startswith(("trunk", "maps")):
+            assert prm.grad is None or not prm.grad.any(), name
+
+
 def test_joint_output_is_checked():
     with pytest.raises(ValueError, match="joint_output: expected 'angle' or 'step'"):
         ModelConfig(joint_output="delta")
@@ -502,6 +545,10 @@ def test_joint_output_is_checked():
         ModelConfig(tactile_output="delta")
     with pytest.raises(ValueError, match="tactile_step_range"):
         ModelConfig(tactile_step_range=-1.0)
+    with pytest.raises(ValueError, match="points_output: expected 'points' or 'step'"):
+        ModelConfig(points_output="point")
+    with pytest.raises(ValueError, match="points_step_range"):
+        ModelConfig(points_step_range=0.0)
 
 
 @pytest.mark.parametrize("variant", "AD")

@@ -55,6 +55,8 @@ def test_shipped_checkpoint_loads_as_model_d():
         "decoder_features_detached",
         "tactile_reading_head",
         "tactile_step_detached",
+        "points_output",
+        "points_step_range",
     }
     assert set(ModelConfig().__dict__) - set(ck["config"]) == added
     assert added <= set(ABSENT_CONFIG)

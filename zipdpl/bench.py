@@ -300,6 +300,13 @@ def main(argv=None) -> int:
         default="float32,bfloat16,compile,compile+bfloat16",
         help="bench train: the update's paths, the first the baseline (%(default)s)",
     )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="bench train: a ModelConfig field of the model timed, as train's --set (repeatable)",
+    )
     parser.add_argument("--json", help="also write the figures to this JSON file")
     args, rest = parser.parse_known_args(argv)
     if args.what == "sim":
@@ -327,7 +334,9 @@ def main(argv=None) -> int:
             from zipdpl import bench_train
 
             paths = tuple(args.paths.split(","))
-            r = bench_train.bench_train(args.variant, args.threads, args.repeats, paths)
+            r = bench_train.bench_train(
+                args.variant, args.threads, args.repeats, paths, overrides=args.overrides
+            )
             bench_train.print_report(r)
         else:
             r = _bench_model(args)
@@ -349,6 +358,22 @@ def check_args(args) -> None:
         load_checkpoint(args.checkpoint)
     if args.json is not None:
         check_writable("--json", args.json)
+    args.overrides = {}
+    if args.set and args.what != "train":
+        raise ValueError(f"--set: only bench train times a model with settings, not {args.what!r}")
+    if args.set:
+        from zipdpl.model import get_variant
+        from zipdpl.train_cli import _parse_value
+
+        for item in args.set:
+            if "=" not in item:
+                raise ValueError(f"--set expects FIELD=VALUE, got {item!r}")
+            k, v = item.split("=", 1)
+            args.overrides[k] = _parse_value(v)
+        try:
+            get_variant(args.variant, **args.overrides)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"--set: {e}") from None
 
 
 def _bench_model(args) -> dict:

@@ -20,6 +20,7 @@ dense kernel reaches here. The first update of every path is compared with float
 
     python -m zipdpl bench train                        # 1 thread, all four paths
     python -m zipdpl bench train --threads 2 --paths float32,compile --repeats 7
+    python -m zipdpl bench train --set conv_channels=16,32    # a ModelConfig setting's update
 """
 
 import statistics
@@ -58,12 +59,18 @@ def bf16_native() -> bool:
         return False
 
 
-def _setup(variant, settings, dataset, seed=0, window=None):
-    """A fresh model and Adam as ``train`` makes them, and its update's parts for ``settings``."""
+def _setup(variant, settings, dataset, seed=0, window=None, overrides=None):
+    """A fresh model and Adam as ``train`` makes them, and its update's parts for ``settings``
+    (TrainConfig fields) and ``overrides`` (ModelConfig fields, as ``train --set``)."""
     from zipdpl.model import DeepPredictiveModel
     from zipdpl.train import TrainConfig, update_parts
 
-    tc = TrainConfig(variant=variant, **settings, **({} if window is None else {"window": window}))
+    tc = TrainConfig(
+        variant=variant,
+        overrides=dict(overrides or {}),
+        **settings,
+        **({} if window is None else {"window": window}),
+    )
     torch.manual_seed(seed)
     model = DeepPredictiveModel(tc.model_config())
     opt = torch.optim.Adam(model.parameters(), lr=tc.lr, betas=tuple(tc.betas))
@@ -85,11 +92,11 @@ def _one_update(tc, opt, parts, gen, dataset, batch_size):
     return time.perf_counter() - t0, lt.as_dict()
 
 
-def update_flops(variant, dataset, batch_size, window=None) -> float:
+def update_flops(variant, dataset, batch_size, window=None, overrides=None) -> float:
     """Floating-point operations of one float32 update's forward and backward (FlopCounterMode)."""
     from torch.utils.flop_counter import FlopCounterMode
 
-    tc, _, opt, parts, gen = _setup(variant, {}, dataset, window=window)
+    tc, _, opt, parts, gen = _setup(variant, {}, dataset, window=window, overrides=overrides)
     counter = FlopCounterMode(display=False)
     with counter:
         _one_update(tc, opt, parts, gen, dataset, batch_size)
@@ -105,11 +112,13 @@ def bench_train(
     batch_size: int = 18,
     window: int | None = None,
     matmul_n: int = 2048,
+    overrides: dict | None = None,
 ) -> dict:
     """The figures of ``bench train`` (module docstring) as a dict. ``data``: a demo folder
     (default the sample demos); ``window``: ticks per window (default the recipe's);
     ``matmul_n``: the matrix products' size (bfloat16 at most 512 where it is emulated, which
-    runs some 200 times slower)."""
+    runs some 200 times slower); ``overrides``: ModelConfig fields of the model timed (as
+    ``train --set``; default the recipe's D)."""
     from zipdpl.checks import check_int
     from zipdpl.data import DemoDataset, find_demos
     from zipdpl.experiment import SAMPLE_DEMOS
@@ -126,7 +135,9 @@ def bench_train(
     dataset = DemoDataset(find_demos(data or SAMPLE_DEMOS))
     runs, first = {}, {}
     for name in paths:  # the warm-ups: the first update compiles where the path does
-        tc, model, opt, parts, gen = _setup(variant, PATHS[name], dataset, window=window)
+        tc, model, opt, parts, gen = _setup(
+            variant, PATHS[name], dataset, window=window, overrides=overrides
+        )
         t_first, terms = _one_update(tc, opt, parts, gen, dataset, batch_size)
         _one_update(tc, opt, parts, gen, dataset, batch_size)
         runs[name] = (tc, opt, parts, gen)
@@ -136,7 +147,7 @@ def bench_train(
         for name in paths:
             tc, opt, parts, gen = runs[name]
             times[name].append(_one_update(tc, opt, parts, gen, dataset, batch_size)[0])
-    flops = update_flops(variant, dataset, batch_size, window)
+    flops = update_flops(variant, dataset, batch_size, window, overrides)
     native = bf16_native()
     rates = {"float32": matmul_rate(torch.float32, threads, matmul_n)}
     rates["bfloat16"] = matmul_rate(
@@ -145,6 +156,7 @@ def bench_train(
     base = statistics.median(times[paths[0]])
     res = {
         "variant": variant,
+        "overrides": dict(overrides or {}),
         "threads": threads,
         "repeats": repeats,
         "batch": f"{batch_size} windows x {runs[paths[0]][0].window} ticks",
@@ -173,8 +185,9 @@ def print_report(r: dict) -> None:
         f"zipdpl bench train  ({platform.machine()}, torch {torch.__version__}, "
         f"{r['threads']} thread(s), median of {r['repeats']}, interleaved)"
     )
+    name = r["variant"] + "".join(f"+{k}={v}" for k, v in sorted(r.get("overrides", {}).items()))
     print(
-        f"  variant {r['variant']}, one update of {r['batch']} (zipdpl.train.update, with the "
+        f"  variant {name}, one update of {r['batch']} (zipdpl.train.update, with the "
         f"batch and its noise made): {r['update_gflop']} GFLOP forward and backward"
     )
     m = r["matmul_gflops"]

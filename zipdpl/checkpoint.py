@@ -63,11 +63,13 @@ ABSENT_CONFIG = {
     "decoder_features_detached": False,
     "tactile_reading_head": False,
     "tactile_step_detached": False,
+    "points_output": "points",
+    "points_step_range": 1.0,
 }
 """ModelConfig fields added after checkpoints were saved, and what a checkpoint without one did
 (before ``joint_output`` there was only the paper's angle output; before ``tactile_output``, the
 reading itself, where ``tactile_step_range`` is not read; before ``decoder_features``, the
-weighted maps alone, and nothing to detach)."""
+weighted maps alone, and nothing to detach; before ``points_output``, the points themselves)."""
 
 
 def config_from_dict(d: dict) -> ModelConfig:

@@ -69,6 +69,18 @@ class ModelConfig:
     as in the paper, while the decoder still draws the scene from them. It asks whether
     decoder_features costs the closed loop through the shared layers (docs/research-log.md, "The
     feature maps beside the weighted ones, detached")."""
+    points_output: str = "points"
+    """What the points head predicts. "points" (the paper): the attention points at t+1
+    themselves, f^_{t+1} = sigmoid(y). "step" (not in the paper; as ``joint_output``): their
+    motion from the encoder's present points, f^_{t+1} = f_t + points_step_range x (sigmoid(y) -
+    0.5), with f_t taken without its gradient (the start of the step, as the joints' and the
+    reading's are inputs). The points move about 0.004 of the image per tick (copying f_t errs by
+    0.6 px), which the paper's form must rebuild from the LSTM's state every tick
+    (docs/research-log.md, "The motion of the attention points")."""
+    points_step_range: float = 1.0
+    """With points_output="step": the width of the motion the head can express, in image units:
+    1 covers +-0.5, the largest jumps of a trained model's points between ticks (0.69 of the
+    image once in 1,800 ticks; 0.04 at the 99th percentile)."""
     use_smt: bool = True
     """Predict joints through the softmax transformation (else as values with an MSE loss)."""
     bins: int = 1000
@@ -141,6 +153,11 @@ class ModelConfig:
                 f"tactile_output: expected 'reading' or 'step', got {self.tactile_output!r}"
             )
         check_positive_float("tactile_step_range", self.tactile_step_range)
+        if self.points_output not in ("points", "step"):
+            raise ValueError(
+                f"points_output: expected 'points' or 'step', got {self.points_output!r}"
+            )
+        check_positive_float("points_step_range", self.points_step_range)
         if self.tactile_reading_head and not (self.use_tactile and self.tactile_output == "step"):
             raise ValueError(
                 "tactile_reading_head: the second decoder predicts the reading beside the step; "
@@ -426,6 +443,9 @@ class DeepPredictiveModel(nn.Module):
         pred_joints = self.joints_from_code(code, joints)  # (B, T, M)
         origin = joints if cfg.joint_output == "step" else None
         predicted_points = torch.sigmoid(self.points_head(h)).reshape(b, t, k, 2)  # (B, T, K, 2)
+        if cfg.points_output == "step":  # not in the paper: the motion from the present points
+            here = points.reshape(b, t, k, 2).detach()  # f_t, the step's start
+            predicted_points = here + cfg.points_step_range * (predicted_points - 0.5)
         pred_tactile = reading = None
         if cfg.use_tactile:
             z = torch.tanh(self.tactile_head(h)).reshape(n, -1)  # (N, D_p)
