@@ -499,7 +499,13 @@ def test_the_points_step_output_is_the_present_points_plus_the_decoded_motion(va
     points head's output, recomputed here from the model's own layers (the LSTM run by hand, in
     float64); the paper's form gives sigmoid(y) itself; forward and step agree for both. The
     start f_t carries no gradient: with the head silenced the prediction is f_t, and the image
-    CNN gets no gradient from it."""
+    CNN gets no gradient from it. It adds no weight: one seed starts both forms alike."""
+    starts = []
+    for output in ("points", "step"):
+        torch.manual_seed(0)
+        starts.append(DeepPredictiveModel(small(variant, points_output=output)).state_dict())
+    assert starts[0].keys() == starts[1].keys()
+    assert all(torch.equal(v, starts[1][n]) for n, v in starts[0].items())
     torch.manual_seed(0)
     for output, rng in (("step", 0.3), ("points", 1.0)):
         cfg = small(variant, points_output=output, points_step_range=rng)
