@@ -76,7 +76,8 @@ class ModelConfig:
     0.5), with f_t taken without its gradient (the start of the step, as the joints' and the
     reading's are inputs). The points move about 0.004 of the image per tick (copying f_t errs by
     0.6 px), which the paper's form must rebuild from the LSTM's state every tick
-    (docs/research-log.md, "The motion of the attention points")."""
+    (docs/research-log.md, "A wider image CNN and the motion of the attention points":
+    measured, it errs by as much and draws a worse image)."""
     points_step_range: float = 1.0
     """With points_output="step": the width of the motion the head can express, in image units:
     1 covers +-0.5, the largest jumps of a trained model's points between ticks (0.69 of the
