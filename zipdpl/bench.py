@@ -349,7 +349,7 @@ def main(argv=None) -> int:
 
 def check_args(args) -> None:
     """Refuse a bad flag of ``bench`` before any benchmark runs: sizes, the checkpoint (read and
-    checked), the JSON output path."""
+    checked), the JSON output path, the --set settings (bench train)."""
     for name in ("trials", "repeats", "sequences", "steps", "batch", "threads"):
         check_int(f"--{name}", getattr(args, name))
     if args.checkpoint is not None and args.what in ("all", "policy", "eval"):
@@ -358,18 +358,14 @@ def check_args(args) -> None:
         load_checkpoint(args.checkpoint)
     if args.json is not None:
         check_writable("--json", args.json)
-    args.overrides = {}
     if args.set and args.what != "train":
         raise ValueError(f"--set: only bench train times a model with settings, not {args.what!r}")
-    if args.set:
-        from zipdpl.model import get_variant
-        from zipdpl.train_cli import _parse_value
+    from zipdpl.train_cli import parse_settings
 
-        for item in args.set:
-            if "=" not in item:
-                raise ValueError(f"--set expects FIELD=VALUE, got {item!r}")
-            k, v = item.split("=", 1)
-            args.overrides[k] = _parse_value(v)
+    args.overrides = parse_settings(args.set)
+    if args.overrides:
+        from zipdpl.model import get_variant
+
         try:
             get_variant(args.variant, **args.overrides)
         except (TypeError, ValueError) as e:

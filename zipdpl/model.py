@@ -80,8 +80,8 @@ class ModelConfig:
     measured, it errs by as much and draws a worse image)."""
     points_step_range: float = 1.0
     """With points_output="step": the width of the motion the head can express, in image units:
-    1 covers +-0.5, the largest jumps of a trained model's points between ticks (0.69 of the
-    image once in 1,800 ticks; 0.04 at the 99th percentile)."""
+    1 covers +-0.5, the largest jumps of a trained model's points between ticks (the shipped D's
+    on nine demos: 0.69 of the image at most, 0.04 at the 99th percentile)."""
     use_smt: bool = True
     """Predict joints through the softmax transformation (else as values with an MSE loss)."""
     bins: int = 1000

@@ -55,6 +55,18 @@ def _parse_value(s: str):
     return s
 
 
+def parse_settings(items) -> dict:
+    """``--set FIELD=VALUE`` items -> {field: value}, each value an int, a float, a boolean, a
+    tuple ("16,32") or else the string. ``train`` and ``bench train`` read their ``--set`` so."""
+    settings = {}
+    for item in items:
+        if "=" not in item:
+            raise ValueError(f"--set expects FIELD=VALUE, got {item!r}")
+        k, v = item.split("=", 1)
+        settings[k] = _parse_value(v)
+    return settings
+
+
 FULL = {
     "epochs": PAPER_EPOCHS,
     "alpha_end_epoch": 1000,
@@ -136,11 +148,10 @@ def config_from_args(argv, p: argparse.ArgumentParser | None = None):
         fields["epochs"] = min(fields.get("epochs", DEFAULT_EPOCHS), FAST_EPOCHS)
         say(f"{fields['epochs']} epochs", "--epochs")
     overrides = dict(FULL_MODEL) if a.full else {}
-    for item in a.set:
-        if "=" not in item:
-            p.error(f"--set expects FIELD=VALUE, got {item!r}")
-        k, v = item.split("=", 1)
-        overrides[k] = _parse_value(v)
+    try:
+        overrides.update(parse_settings(a.set))
+    except ValueError as e:
+        p.error(str(e))
     fields.setdefault("out", f"out/train/{fields.get('variant', TrainConfig.variant)}")
     try:
         tc = TrainConfig(overrides=overrides, **fields)
