@@ -118,17 +118,20 @@ def test_bench_train_times_a_setting_of_the_model(demos, monkeypatch, capsys):
     r = bench_train("D", repeats=1, paths=("float32",), data=demos, batch_size=2, window=8,
                     matmul_n=64, overrides=wide)  # fmt: skip
     assert {(c.conv_channels, c.num_points) for c in seen} == {((16, 32), 2)}
-    assert r["overrides"] == wide
+    assert r["model"] == "D+conv_channels=(16, 32)+num_points=2"
     ds = DemoDataset(find_demos(demos))
     plain = update_flops("D", ds, 2, window=8)
     assert r["update_gflop"] == pytest.approx(update_flops("D", ds, 2, 8, wide) / 1e9, abs=0.01)
     assert update_flops("D", ds, 2, 8, wide) > 1.5 * plain
-    for bad, said in (["--set", "num_points=0"], "--set: num_points"), (
-        ["--set", "conv_channels"], "--set expects FIELD=VALUE"), (
-        ["--set", "num_points=8", "policy"], "--set: only bench train"):  # fmt: skip
+    refused = {
+        "--set: num_points": ["bench", "train", "--set", "num_points=0"],
+        "--set expects FIELD=VALUE": ["bench", "train", "--set", "conv_channels"],
+        "--set: only bench train": ["bench", "policy", "--set", "num_points=8"],
+    }
+    for said, argv in refused.items():
         with pytest.raises(SystemExit):
-            main(["bench", "train", *bad] if bad[-1] != "policy" else ["bench", *bad])
-        assert said in capsys.readouterr().err
+            main(argv)
+        assert said in capsys.readouterr().err, argv
 
 
 def test_a_bfloat16_run_trains_and_refuses_other_precisions(demos, tmp_path):

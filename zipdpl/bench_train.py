@@ -153,10 +153,12 @@ def bench_train(
     rates["bfloat16"] = matmul_rate(
         torch.bfloat16, threads, matmul_n if native else min(matmul_n, 512)
     )
+    from zipdpl.model import model_name
+
     base = statistics.median(times[paths[0]])
     res = {
         "variant": variant,
-        "overrides": dict(overrides or {}),
+        "model": model_name(runs[paths[0]][0].model_config()),  # the one name: "D+num_points=8"
         "threads": threads,
         "repeats": repeats,
         "batch": f"{batch_size} windows x {runs[paths[0]][0].window} ticks",
@@ -185,9 +187,8 @@ def print_report(r: dict) -> None:
         f"zipdpl bench train  ({platform.machine()}, torch {torch.__version__}, "
         f"{r['threads']} thread(s), median of {r['repeats']}, interleaved)"
     )
-    name = r["variant"] + "".join(f"+{k}={v}" for k, v in sorted(r.get("overrides", {}).items()))
     print(
-        f"  variant {name}, one update of {r['batch']} (zipdpl.train.update, with the "
+        f"  model {r['model']}, one update of {r['batch']} (zipdpl.train.update, with the "
         f"batch and its noise made): {r['update_gflop']} GFLOP forward and backward"
     )
     m = r["matmul_gflops"]
