@@ -53,12 +53,14 @@ def test_help_lists_the_core_then_the_research_commands(capsys):
     core, research = capsys.readouterr().out.split("\nresearch")
     for command in ("bench", "collect", "train", "evaluate", "reproduce", "demo"):
         assert f"\n  {command} " in core
-    for command in ("blend", "dart", "noise", "smoothing", "burn-in", "feedback", "cosine-lr"):
+    research_commands = ("blend", "dart", "noise", "smoothing", "burn-in", "feedback")
+    for command in (*research_commands, "cosine-lr", "warmup-lr"):
         assert f"\n  {command} " in research and command not in core
 
 
 @pytest.mark.parametrize(
-    "command", ["blend", "dart", "noise", "smoothing", "burn-in", "feedback", "cosine-lr"]
+    "command",
+    ["blend", "dart", "noise", "smoothing", "burn-in", "feedback", "cosine-lr", "warmup-lr"],
 )
 def test_research_commands_dispatch(command, capsys):
     with pytest.raises(SystemExit) as e:

@@ -21,6 +21,7 @@ research (measured, not adopted: docs/research-log.md; code in zipdpl/research/)
   burn-in        train with each window's LSTM state from the ticks before it
   feedback       train on a share of the model's own joint predictions
   cosine-lr      train with a cosine learning rate
+  warmup-lr      train with a learning-rate warm-up over the first epochs
 """
 
 import sys
@@ -36,7 +37,7 @@ CORE = (
     "demo",
     "exercises",
 )
-RESEARCH = ("blend", "dart", "noise", "smoothing", "burn-in", "feedback", "cosine-lr")
+RESEARCH = ("blend", "dart", "noise", "smoothing", "burn-in", "feedback", "cosine-lr", "warmup-lr")
 
 
 def main(argv=None) -> int:
@@ -82,6 +83,8 @@ def main(argv=None) -> int:
         from zipdpl.research.feedback import main as run
     elif command == "cosine-lr":
         from zipdpl.research.cosine_lr import main as run
+    elif command == "warmup-lr":
+        from zipdpl.research.warmup_lr import main as run
     else:
         print(
             f"zipdpl: unknown command {command!r}; expected one of: {', '.join(CORE)}; "

@@ -23,5 +23,7 @@ command, so that every logged run can be made again.
 - ``burn_in``: each training window starts from the LSTM state of a trial at that tick
   (``python -m zipdpl burn-in``, with ``train``'s flags);
 - ``cosine_lr``: Adam's learning rate falling on a cosine over the run
-  (``python -m zipdpl cosine-lr``, with ``train``'s flags).
+  (``python -m zipdpl cosine-lr``, with ``train``'s flags);
+- ``warmup_lr``: Adam's learning rate rising linearly over the first epochs
+  (``python -m zipdpl warmup-lr --warmup-epochs W``, with ``train``'s flags).
 """
