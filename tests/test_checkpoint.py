@@ -18,6 +18,7 @@ from zipdpl.checkpoint import (
     load_checkpoint,
     model_from_checkpoint,
 )
+from zipdpl.model import PAPER_TACTILE
 from zipdpl.policy import Policy
 
 
@@ -101,6 +102,11 @@ def test_a_loaded_checkpoint_is_the_same_as_its_path(demos, tmp_path):
     assert (a.command_offset == b.command_offset).all()
 
 
+def _paper_tactile() -> dict:
+    """tiny_config's keywords for a tiny D with the paper's tactile decoder."""
+    return {"overrides": {**TINY, **PAPER_TACTILE}}
+
+
 def test_checkpoint_names_its_model(demos, tmp_path):
     assert checkpoint_name(load_checkpoint(SHIPPED)) == "D"
     ckpt = load_checkpoint(tiny_checkpoint(demos, tmp_path / "b", epochs=1, variant="B"))
@@ -134,9 +140,19 @@ def test_checkpoint_names_its_model(demos, tmp_path):
     del recipe["config"]["joint_output"]
     assert checkpoint_name(recipe) == want
     assert model_from_checkpoint(recipe)[0].cfg.joint_output == "angle"
-    # likewise one saved before tactile_output predicted the reading itself
-    assert "tactile_output" not in load_checkpoint(SHIPPED)["config"]
-    assert model_from_checkpoint(load_checkpoint(SHIPPED))[0].cfg.tactile_output == "reading"
-    # and before decoder_features its image decoder read the weighted maps alone
-    assert not model_from_checkpoint(load_checkpoint(SHIPPED))[0].cfg.decoder_features
-    assert not model_from_checkpoint(load_checkpoint(SHIPPED))[0].cfg.tactile_reading_head
+    # likewise one saved before tactile_output (and the fields after it) existed: its tactile
+    # decoder predicted the reading itself, and its image decoder read the weighted maps alone
+    # (the previous shipped D, 2026-12-15, was such a checkpoint)
+    old = load_checkpoint(tiny_checkpoint(demos, tmp_path / "old", epochs=1, **_paper_tactile()))
+    for k in set(ABSENT_CONFIG) - {"joint_output"}:
+        del old["config"][k]
+    cfg = model_from_checkpoint(old)[0].cfg
+    assert (cfg.tactile_output, cfg.tactile_reading_head, cfg.tactile_step_detached) == (
+        "reading",
+        False,
+        False,
+    )
+    assert not cfg.decoder_features and cfg.points_output == "points"
+    assert checkpoint_name(old) == "D" + "".join(
+        f"+{k}={v}" for k, v in sorted({**TINY, **PAPER_TACTILE}.items())
+    )

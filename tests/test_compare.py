@@ -68,7 +68,7 @@ def test_an_interval_by_hand():
 
 
 def test_one_seed_far_off_undoes_what_pooled_trials_call_certain():
-    # the committed ablation: D opened 90, 85, 78 of 90; E 78, 40, 76
+    # the ablation of 2026-12-18 (the four-point recipe): D opened 90, 85, 78 of 90; E 78, 40, 76
     d = _runs("D", [(30, 30, 30), (30, 30, 25), (30, 23, 25)])
     e = _runs("E", [(30, 23, 25), (26, 0, 14), (30, 21, 25)])
     # pooling each model's 270 trials under one binomial standard error: z of about 7
@@ -82,9 +82,16 @@ def test_one_seed_far_off_undoes_what_pooled_trials_call_certain():
     # a model whose seeds agree, as far below D as E is on average: beyond the spread
     low = _runs("L", [(27, 10, 28), (28, 11, 27), (26, 12, 28)])  # 65, 66, 66 of 90
     assert compare(d, low, "D", "L").verdict == "D > L"
-    # and these are the committed rows themselves
+    # the committed ablation (2026-12-24) has such a pair too: D opened 84, 90, 85 of 90, B 42,
+    # 56, 77 (per state, by hand from the rows); pooled, z of about 10; seed-aware, no verdict
+    d = _runs("D", [(30, 30, 24), (30, 30, 30), (30, 29, 26)])
+    b = _runs("B", [(27, 0, 15), (29, 6, 21), (30, 30, 17)])
+    p, q = 259 / 270, 175 / 270
+    assert (p - q) / math.sqrt(p * (1 - p) / 270 + q * (1 - q) / 270) > 9
+    c = compare(d, b, "D", "B")
+    assert c.verdict == "no difference beyond the spread" and c.interval[0] < 0 < c.interval[1]
     rows = [json.loads(f.read_text()) for f in sorted(ROWS.glob("*_s*.json"))]
-    assert compare_models(rows, "D", "E") == c
+    assert compare_models(rows, "D", "B") == c
 
 
 def test_identical_models_and_single_seeds():

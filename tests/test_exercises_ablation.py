@@ -48,11 +48,11 @@ def test_variant(capsys):
     cfg = solutions.my_variant()
     assert check_variant(cfg)
     assert check_variant(solutions.my_variant)  # the function itself, as the notebook passes it
-    mine = [_row("D+num_points=8", 0, 9), _row("D+num_points=8", 1, 12)]
+    mine = [_row("D+num_points=4", 0, 9), _row("D+num_points=4", 1, 12)]
     d = [_row("D", 0, 27), _row("D", 1, 29)]
-    verdict = compare(mine, d, "D+num_points=8", "D").verdict
-    assert verdict == "D > D+num_points=8"  # the seeds' spread is small beside the difference
-    result = {"name": "D+num_points=8", "rows": mine, "baseline": d, "verdict": verdict}
+    verdict = compare(mine, d, "D+num_points=4", "D").verdict
+    assert verdict == "D > D+num_points=4"  # the seeds' spread is small beside the difference
+    result = {"name": "D+num_points=4", "rows": mine, "baseline": d, "verdict": verdict}
     assert check_variant(cfg, result)
     assert not check_variant(VARIANTS["B"])
     assert not check_variant("D")
@@ -81,18 +81,18 @@ def test_variant_slips_fail_and_are_named(capsys):
     # B with tactile features: B takes no tactility, so it never reads them
     assert not check_variant(dataclasses.replace(VARIANTS["B"], tactile_features=32))
     assert "model B in effect" in capsys.readouterr().out
-    # D with the tactile step range of a tactile output it does not use
-    assert not check_variant(ModelConfig(tactile_step_range=0.5))
+    # D with the points' step range of a points output it does not use
+    assert not check_variant(ModelConfig(points_step_range=0.5))
     assert "model D in effect" in capsys.readouterr().out
     # a change that is read: the SMT's sigma shapes the loss's targets, not the forward pass
     assert check_variant(ModelConfig(sigma=0.05))
     cfg = solutions.my_variant()
-    mine = [_row("D+num_points=8", 0, 9), _row("D+num_points=8", 1, 12)]
+    mine = [_row("D+num_points=4", 0, 9), _row("D+num_points=4", 1, 12)]
     d = [_row("D", 0, 27), _row("D", 1, 29)]
-    verdict = compare(mine, d, "D+num_points=8", "D").verdict
-    result = {"name": "D+num_points=8", "rows": mine, "baseline": d, "verdict": verdict}
+    verdict = compare(mine, d, "D+num_points=4", "D").verdict
+    result = {"name": "D+num_points=4", "rows": mine, "baseline": d, "verdict": verdict}
     capsys.readouterr()
-    assert not check_variant(cfg, {**result, "verdict": "D+num_points=8 > D"})
+    assert not check_variant(cfg, {**result, "verdict": "D+num_points=4 > D"})
     assert "not the one of zipdpl.compare" in capsys.readouterr().out
     assert not check_variant(cfg, {**result, "baseline": [d[0], _row("D", 2, 29)]})
     assert "compare the same seeds" in capsys.readouterr().out

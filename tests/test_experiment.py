@@ -12,19 +12,35 @@ from tiny import TINY, tiny_config
 
 from zipdpl.checkpoint import checkpoint_name, load_checkpoint
 from zipdpl.experiment import experiment, summary, train_and_evaluate
-from zipdpl.model import VARIANTS, ModelConfig, get_variant, model_name, nearest_variant
+from zipdpl.model import (
+    PAPER_FORM,
+    PAPER_TACTILE,
+    VARIANTS,
+    ModelConfig,
+    get_variant,
+    model_name,
+    nearest_variant,
+)
 from zipdpl.reproduce import BEGIN, END, aggregate, load_rows, reproduce, tables_markdown
 from zipdpl.train import TrainConfig, train
 
 # (model, its name, its nearest variant and overrides), by hand: the nearest of the paper's
-# models A-E (the fewest differing fields, ties to D) and the fields changed in it, sorted by name;
-# the variants themselves have the recipe's joint output, the step
+# models A-E (the same SMT and tactility, the fewest differing fields, ties to D) and the fields
+# changed in it, sorted by name; the variants themselves have the recipe's fields (the step, eight
+# points, the change of the reading where there is tactility)
 NAMES = [
     (ModelConfig(), "D", ("D", {})),
     (ModelConfig(joint_output="angle"), "D+joint_output=angle", ("D", {"joint_output": "angle"})),
     (VARIANTS["B"], "B", ("B", {})),
-    (ModelConfig(use_tactile=False), "B", ("B", {})),
-    (ModelConfig(num_points=8), "D+num_points=8", ("D", {"num_points": 8})),
+    (ModelConfig(use_tactile=False, **PAPER_TACTILE), "B", ("B", {})),
+    (ModelConfig(num_points=4), "D+num_points=4", ("D", {"num_points": 4})),
+    # the paper's D is five fields from D and three from B, but B has no tactility: D
+    (
+        ModelConfig(**PAPER_FORM),
+        "D+joint_output=angle+num_points=4+tactile_output=reading+tactile_reading_head=False"
+        "+tactile_step_detached=False",
+        ("D", PAPER_FORM),
+    ),
     (get_variant("A", hidden=50), "A+hidden=50", ("A", {"hidden": 50})),
     (
         get_variant("C", num_points=2, hidden=8),
@@ -44,7 +60,7 @@ TINY_NAMES = {
     "D+joint_output=angle": "D+bins=50+conv_channels=(4, 4)+hidden=16+joint_output=angle"
     "+tactile_features=4",
     "B": "B+bins=50+conv_channels=(4, 4)+hidden=16+tactile_features=4",
-    "D+num_points=8": "D+bins=50+conv_channels=(4, 4)+hidden=16+num_points=8+tactile_features=4",
+    "D+num_points=4": "D+bins=50+conv_channels=(4, 4)+hidden=16+num_points=4+tactile_features=4",
 }
 
 

@@ -10,7 +10,15 @@ import torch
 from tiny import B, T
 from tiny import model_inputs as inputs
 
-from zipdpl.model import VARIANTS, DeepPredictiveModel, ModelConfig, count_parameters, get_variant
+from zipdpl.model import (
+    PAPER_FORM,
+    PAPER_TACTILE,
+    VARIANTS,
+    DeepPredictiveModel,
+    ModelConfig,
+    count_parameters,
+    get_variant,
+)
 
 
 def small(variant, **kw):
@@ -28,8 +36,8 @@ def test_output_shapes(variant, joint_output):
     out = model(image, tactile, joints)
     assert out.image.shape == (B, T, 3, 64, 64)
     assert out.joints.shape == (B, T, 8)
-    assert out.points.shape == (B, T, 4, 2)
-    assert out.predicted_points.shape == (B, T, 4, 2)
+    assert out.points.shape == (B, T, 8, 2)  # the recipe's eight points
+    assert out.predicted_points.shape == (B, T, 8, 2)
     assert out.state[0].shape == (1, B, 16) and out.state[1].shape == (1, B, 16)
     if cfg.use_tactile:
         assert out.tactile.shape == (B, T, 6, 4, 4)
@@ -58,7 +66,21 @@ def test_variants_are_the_papers_list():
     assert (e.use_smt, e.use_tactile, e.tactile_encoder) == (True, True, "fc")
     assert d == ModelConfig() and d.joint_output == "step"  # the recipe's joint output
     assert all(v.joint_output == "step" for v in VARIANTS.values())
-    assert (d.num_points, d.bins, d.sigma, d.joints, d.image_size) == (4, 1000, 0.1, 8, 64)
+    assert (d.num_points, d.bins, d.sigma, d.joints, d.image_size) == (8, 1000, 0.1, 8, 64)
+    assert all(v.num_points == 8 for v in VARIANTS.values())  # the recipe's (the paper: 4)
+    # the recipe's tactile decoder where there is tactility, the paper's where there is none
+    recipe, paper_tactile = ("step", True, True), ("reading", False, False)
+    for v, want in zip((a, b, c, d, e), [paper_tactile] * 2 + [recipe] * 3, strict=True):
+        assert (v.tactile_output, v.tactile_reading_head, v.tactile_step_detached) == want
+    # the paper's own D: every field in which the recipe departs from it, by hand
+    paper = ModelConfig(**PAPER_FORM)
+    assert paper.differences() == {
+        "joint_output": "angle",
+        "num_points": 4,
+        "tactile_output": "reading",
+        "tactile_reading_head": False,
+        "tactile_step_detached": False,
+    }
 
 
 @pytest.mark.parametrize("joint_output", ["step", "angle"])
@@ -261,7 +283,7 @@ def test_tactile_reading_head_is_the_reading_form_beside_the_step(variant):
     from zipdpl.losses import combined_loss
 
     torch.manual_seed(0)
-    step = small(variant, tactile_output="step")
+    step = small(variant, **{**PAPER_TACTILE, "tactile_output": "step"})  # the step alone
     both = DeepPredictiveModel(dataclasses.replace(step, tactile_reading_head=True)).eval()
     state = both.state_dict()
     aux = {n: v for n, v in state.items() if n.startswith("tactile_reading_decoder.")}
@@ -269,7 +291,7 @@ def test_tactile_reading_head_is_the_reading_form_beside_the_step(variant):
     rest = {n: v for n, v in state.items() if n not in aux}
     alone = DeepPredictiveModel(step).eval()
     alone.load_state_dict(rest)
-    paper = DeepPredictiveModel(small(variant)).eval()  # the reading form
+    paper = DeepPredictiveModel(small(variant, **PAPER_TACTILE)).eval()  # the reading form
     paper.load_state_dict({**rest, **{n.replace("tactile_reading_", "tactile_"): v
                                       for n, v in aux.items()}})  # fmt: skip
     x = inputs(step)
@@ -288,7 +310,7 @@ def test_tactile_reading_head_is_the_reading_form_beside_the_step(variant):
         for p in (out.tactile, out.tactile_reading)
     )
     assert lt.tactile.item() == pytest.approx(want, rel=1e-5)
-    for bad in (dict(), dict(use_tactile=False, tactile_output="step")):
+    for bad in (dict(tactile_output="reading"), dict(use_tactile=False)):
         with pytest.raises(ValueError, match="tactile_reading_head: .*tactile_output='step'"):
             ModelConfig(tactile_reading_head=True, **bad)
 
@@ -303,12 +325,14 @@ def test_tactile_step_detached_trains_the_shared_layers_as_the_paper(variant):
     from zipdpl.losses import combined_loss
 
     torch.manual_seed(0)
-    head = small(variant, tactile_output="step", tactile_reading_head=True)
+    head = small(
+        variant, tactile_output="step", tactile_reading_head=True, tactile_step_detached=False
+    )
     attached = DeepPredictiveModel(head).train()
     detached = DeepPredictiveModel(dataclasses.replace(head, tactile_step_detached=True)).train()
     detached.load_state_dict(attached.state_dict())
     state = attached.state_dict()
-    paper = DeepPredictiveModel(small(variant)).train()  # the reading form
+    paper = DeepPredictiveModel(small(variant, **PAPER_TACTILE)).train()  # the reading form
     paper.load_state_dict({
         n.replace("tactile_reading_", "tactile_"): v
         for n, v in state.items() if not n.startswith("tactile_decoder.")
@@ -334,7 +358,7 @@ def test_tactile_step_detached_trains_the_shared_layers_as_the_paper(variant):
     own = [n for n in g_det if n.startswith("tactile_decoder.")]
     assert own and all(g_det[n].abs().max() > 0 for n in own)  # the step's decoder learns
     with pytest.raises(ValueError, match="tactile_step_detached: .*tactile_reading_head=True"):
-        ModelConfig(tactile_output="step", tactile_step_detached=True)
+        ModelConfig(tactile_reading_head=False, tactile_step_detached=True)
 
 
 #: the settings that add weights not in the paper
@@ -358,12 +382,13 @@ def test_settings_not_in_the_paper_leave_its_initial_weights(variant, extra):
     layer), so two settings compare seed by seed. The added weights are drawn as a fresh layer's
     (uniform within 1 / sqrt(fan-in)), not copied, and the parameters keep the order that older
     runs' optimizer states hold."""
-    torch.manual_seed(0)
-    form = DeepPredictiveModel(small(variant)).state_dict()
-    torch.manual_seed(0)
-    model = DeepPredictiveModel(small(variant, **EXTRAS[extra]))
-    got, k = model.state_dict(), model.cfg.num_points
     reading = "tactile_reading_head" in EXTRAS[extra]
+    base = PAPER_TACTILE if reading else {}  # the form without the setting
+    torch.manual_seed(0)
+    form = DeepPredictiveModel(small(variant, **base)).state_dict()
+    torch.manual_seed(0)
+    model = DeepPredictiveModel(small(variant, **{**base, **EXTRAS[extra]}))
+    got, k = model.state_dict(), model.cfg.num_points
 
     def reading_name(name):  # the reading decoder's name for a tactile decoder's weight
         return name.replace("tactile_", "tactile_reading_", 1)
@@ -409,12 +434,12 @@ def test_paper_sizes_and_parameter_counts():
 
 
 def test_get_variant_overrides():
-    cfg = get_variant("D", num_points=8)
-    assert cfg.num_points == 8 and cfg.use_smt and cfg.use_tactile
-    assert cfg.differences() == {"num_points": 8}
+    cfg = get_variant("D", num_points=4)
+    assert cfg.num_points == 4 and cfg.use_smt and cfg.use_tactile
+    assert cfg.differences() == {"num_points": 4}
     model = DeepPredictiveModel(dataclasses.replace(cfg, bins=20, hidden=8))
     out = model(*inputs(model.cfg, t=2))
-    assert out.points.shape == (B, 2, 8, 2)
+    assert out.points.shape == (B, 2, 4, 2)
 
 
 def test_attention_points_and_heatmaps_share_one_grid():
@@ -435,8 +460,8 @@ def test_attention_maps_give_the_attention_points():
     with torch.no_grad():
         w = model.attention_maps(image[:, 0])  # (B, K, 16, 16)
         pts = model(image, tactile, joints).points[:, 0]  # (B, K, 2)
-    assert w.shape == (B, 4, 16, 16)
-    torch.testing.assert_close(w.sum(dim=(-2, -1)), torch.ones(B, 4))
+    assert w.shape == (B, 8, 16, 16)  # the recipe's eight points
+    torch.testing.assert_close(w.sum(dim=(-2, -1)), torch.ones(B, 8))
     xs, ys = model.soft_argmax.grid(16, 16)
     expect = torch.stack([(w.sum(2) * xs).sum(-1), (w.sum(3) * ys).sum(-1)], dim=-1)
     torch.testing.assert_close(expect, pts, atol=1e-6, rtol=0)
@@ -466,10 +491,13 @@ def test_the_step_output_follows_the_present_joints(joint_output, low, high):
 def test_the_tactile_step_output_is_the_present_reading_plus_the_decoded_change(variant):
     """tactile_output="step": p^_{t+1} = p_t + tactile_step_range x (y - 0.5), y the decoder's
     sigmoid, recomputed here from the model's own layers (the LSTM run by hand); the reading form
-    gives y itself; forward and step agree for both."""
+    gives y itself; forward and step agree for both. The step as the recipe has it (beside the
+    reading's decoder, detached: the same values) and the paper's reading form."""
     torch.manual_seed(0)
     for output, rng in (("step", 0.4), ("reading", 1.0)):
-        cfg = small(variant, tactile_output=output, tactile_step_range=rng)
+        form = {} if output == "step" else PAPER_TACTILE
+        cfg = small(variant, **form, tactile_step_range=rng)
+        assert cfg.tactile_output == output
         model = DeepPredictiveModel(cfg).eval()
         image, tactile, joints = inputs(cfg, seed=2)
         with torch.no_grad():

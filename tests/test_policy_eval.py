@@ -68,7 +68,7 @@ def test_act_is_the_models_step_scaled_back(ckpts, env, variant):
         if terminated:
             break
     h = policy.history
-    assert len(h) >= 2 and h[0]["points"].shape == (4, 2)
+    assert len(h) >= 2 and h[0]["points"].shape == (8, 2)
     assert (
         h[0]["predicted_image"].shape == (64, 64, 3) and h[0]["predicted_image"].dtype == np.uint8
     )

@@ -36,31 +36,22 @@ def test_shipped_checkpoint_loads_as_model_d():
     assert ck["variant"] == "D" and ck["epoch"] == DEFAULT_EPOCHS and "optimizer" not in ck
     assert len(ck["train_files"]) == 36 and sorted(ck["demo_seeds"]) == list(range(36))
     assert checkpoint_name(ck) == "D" and ck["config"]["joint_output"] == "step"
-    from zipdpl.checkpoint import ABSENT_CONFIG, ABSENT_MEANS, config_from_dict
+    from zipdpl.checkpoint import ABSENT_MEANS, config_from_dict
     from zipdpl.model import ModelConfig
 
     recipe = TrainConfig()
     fields = ("lr", "window", "window_to_end", "labels", "joints_noise", "image_noise")
-    for k in (*fields, "batch_size", "joint_loss"):
+    for k in (*fields, "batch_size", "joint_loss", "average_epochs", "epochs", "precision"):
         assert ck["train_config"][k] == getattr(recipe, k), k
+    assert ck["train_config"]["overrides"] == {}  # the defaults, no --set
     # no study's hook: a constant lr, no burn-in, no feedback (what the core does alone)
     for k in ("lr_schedule", "burn_in", "feedback"):
-        assert ck["train_config"][k] == ABSENT_MEANS[k], k
-    # the model is ModelConfig's default: the recipe's D, with the step output
-    # every field stored but those added after it was trained, which read as what it did
-    added = {
-        "tactile_output",
-        "tactile_step_range",
-        "decoder_features",
-        "decoder_features_detached",
-        "tactile_reading_head",
-        "tactile_step_detached",
-        "points_output",
-        "points_step_range",
-    }
-    assert set(ModelConfig().__dict__) - set(ck["config"]) == added
-    assert added <= set(ABSENT_CONFIG)
+        assert ck["train_config"].get(k, ABSENT_MEANS[k]) == ABSENT_MEANS[k], k
+    # the model is ModelConfig's default, every field stored: the recipe's D (the step output,
+    # eight points, the change of the reading beside the reading, detached)
+    assert set(ModelConfig().__dict__) == set(ck["config"])
     assert config_from_dict(ck["config"]) == ModelConfig()
+    assert ck["config"]["num_points"] == 8 and ck["config"]["tactile_step_detached"] is True
     res = json.loads((CK / "D.eval.json").read_text())
     assert res["scene_version"] == res["trained_scene_version"] == ck["scene_version"]
     assert ck["scene_version"] == SCENE_VERSION
@@ -193,24 +184,24 @@ def fastest_committed_trial() -> dict:
     return committed_trials()[0][1]
 
 
-@pytest.mark.parametrize("other", ["A.pt", "D.pt, lstm.weight_hh_l0 x 1.1"])
+@pytest.mark.parametrize("other", ["A.pt", "D.pt, joint_head.weight x 1.2"])
 def test_another_model_fails_the_comparison(env, other):
     """The tolerances still bite: the committed trial that the shipped D opened fastest (seed
-    1004 (i): 122 ticks, loads 7.03 / 6.53 N), rerun in full with another model, is outside them
+    1002 (i): 123 ticks, loads 8.04 / 7.38 N), rerun in full with another model, is outside them
     (``off_tolerance`` names the fields). Swapped in: the released A (no tactility), measured
-    here at 193 ticks, 16 jammed ticks and loads 14.0 / 10.5 N (ticks, jammed ticks and both loads
-    off); and the shipped D with one weight tensor, the LSTM's recurrent weights, scaled by 1.1:
-    124 ticks, loads 8.02 / 7.00 N, 14 % and 7.3 % off, 3.5 and 1.8 times their tolerance (host
-    noise moved loads by at most 2.5 %). Smaller changes can hide in an easy trial: that tensor
-    x 1.05 was 6.7 % off in load_max only, and x 1.05 on the first conv layer, the LSTM's input
-    weights or its input bias stayed within the tolerances, as did x 1.01."""
+    here at 195 ticks, 8 jammed ticks and loads 14.0 / 10.6 N (ticks, jammed ticks and both loads
+    off); and the shipped D with one weight tensor, the joint head's, scaled by 1.2: 113 ticks,
+    loads 8.38 / 7.70 N (ticks 3.3 times their tolerance off, the loads 4.1 % and 4.3 %). Smaller
+    changes can hide in an easy trial: that tensor x 1.05, the LSTM's input weights x 1.1 and its
+    recurrent weights x 1.2 stayed within the tolerances (measured on 2026-12-24; the D of
+    2026-12-15 left them with its recurrent weights x 1.1)."""
     row = fastest_committed_trial()
     res = json.loads((CK / "D.eval.json").read_text())
     if other == "A.pt":
         source = CK / "A.pt"
     else:
         source = load_checkpoint(CK / "D.pt")
-        source["model"]["lstm.weight_hh_l0"] = source["model"]["lstm.weight_hh_l0"] * 1.1
+        source["model"]["joint_head.weight"] = source["model"]["joint_head.weight"] * 1.2
     got = rerun(env, res, row["seed"], row["bag_state"], source=source)
     assert off_tolerance(got, row), ({k: got[k] for k in (*SAME, *TOLERANCE)}, row)
 

@@ -18,6 +18,7 @@ from zipdpl.checkpoint import (
     save_checkpoint,
 )
 from zipdpl.data import load_demo, save_demo
+from zipdpl.model import PAPER_TACTILE
 from zipdpl.policy import Policy
 from zipdpl.train import TrainingDiverged, read_log, train
 
@@ -553,9 +554,13 @@ def test_the_detached_step_trains_the_papers_model_seed_by_seed(demos, tmp_path,
     tactile decoder in the reading's place), to float32 noise. Without the detach the shared
     layers go elsewhere. The initial weights (zipdpl/model.py, ``_draw_extras``) make the pair."""
     step = {"tactile_output": "step", "tactile_reading_head": True}
+    forms = {
+        "form": PAPER_TACTILE,  # the paper's reading form
+        "detached": {**step, "tactile_step_detached": True},  # the recipe's
+        "joined": {**step, "tactile_step_detached": False},
+    }
     runs = {}
-    for name, extra in (("form", {}), ("detached", {**step, "tactile_step_detached": True}),
-                        ("joined", step)):  # fmt: skip
+    for name, extra in forms.items():
         tc = tiny_config(demos, tmp_path / name, variant, epochs=3)
         tc = dataclasses_replace(tc, overrides={**tc.overrides, **extra})
         runs[name] = load_checkpoint(train(tc, progress_bar=False)[1])["model"]

@@ -47,15 +47,25 @@ def test_full_sets_the_papers_setting_and_typed_flags_win(monkeypatch):
     monkeypatch.delenv("ZIPDPL_FAST", raising=False)
     tc, _ = config_from_args(["--full"])
     assert {k: getattr(tc, k) for k in FULL} == FULL
-    # the model's part: the paper's joint output, the paper's model D
-    assert FULL_MODEL == {"joint_output": "angle"} and tc.overrides == FULL_MODEL
-    assert tc.model_config() == ModelConfig(joint_output="angle")
-    assert tc.name() == "D+joint_output=angle"
+    assert tc.average_epochs == 0  # the last weights, as the paper keeps them
+    # the model's part: the paper's model D, by hand
+    paper = {
+        "joint_output": "angle",
+        "num_points": 4,
+        "tactile_output": "reading",
+        "tactile_reading_head": False,
+        "tactile_step_detached": False,
+    }
+    assert FULL_MODEL == paper and tc.overrides == FULL_MODEL
+    assert tc.model_config() == ModelConfig(**paper)
+    assert tc.name() == "D" + "".join(f"+{k}={v}" for k, v in sorted(paper.items()))
     tc, _ = config_from_args(["--full", "--joint-loss", "per_joint", "--epochs", "5"])
     assert (tc.joint_loss, tc.epochs, tc.alpha_end_epoch) == ("per_joint", 5, 1000)
     tc, _ = config_from_args(["--full", "--set", "joint_output=step", "--set", "num_points=8"])
-    assert tc.overrides == {"joint_output": "step", "num_points": 8}
-    assert tc.name() == "D+num_points=8"
+    assert tc.overrides == {**paper, "joint_output": "step", "num_points": 8}
+    assert tc.name() == "D" + "".join(
+        f"+{k}={v}" for k, v in sorted(paper.items()) if k not in ("joint_output", "num_points")
+    )
     # without --full: the recipe's model
     assert config_from_args([])[0].model_config() == ModelConfig()
 

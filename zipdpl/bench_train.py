@@ -158,7 +158,7 @@ def bench_train(
     base = statistics.median(times[paths[0]])
     res = {
         "variant": variant,
-        "model": model_name(runs[paths[0]][0].model_config()),  # the one name: "D+num_points=8"
+        "model": model_name(runs[paths[0]][0].model_config()),  # the one name: "D+num_points=4"
         "threads": threads,
         "repeats": repeats,
         "batch": f"{batch_size} windows x {runs[paths[0]][0].window} ticks",

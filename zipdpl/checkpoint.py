@@ -270,7 +270,10 @@ def release_checkpoint(src, dst, weights: str = "kept") -> Path:
     if weights == "last" and "weights_in_training" in ckpt:
         ckpt["model"] = ckpt["weights_in_training"]
     elif weights == "last" and "optimizer" not in ckpt:
-        averaged = ckpt.get("train_config", {}).get("average_epochs", 0)
+        saved = ckpt.get("train_config", {})
+        averaged = saved.get("average_epochs", 0)
+        if averaged is None:  # the recipe's: a fifth of the run (TrainConfig.averaged_epochs)
+            averaged = saved.get("epochs", 0) // 5
         if averaged:  # a released average: the last weights are gone
             raise ValueError(
                 f"{src}: its model is the average of {averaged} epochs and it holds no "
@@ -305,8 +308,8 @@ def model_from_checkpoint(ckpt: dict, path="checkpoint") -> tuple[DeepPredictive
 
 
 def checkpoint_name(ckpt: dict) -> str:
-    """The model a checkpoint holds: "D", or "D+num_points=8" for a changed variant
-    (``zipdpl.model.model_name``: the paper's own form is "D+joint_output=angle")."""
+    """The model a checkpoint holds: "D", or "D+num_points=4" for a changed variant
+    (``zipdpl.model.model_name``; the paper's own joint output is "D+joint_output=angle")."""
     return model_name(config_from_dict(ckpt["config"]))
 
 

@@ -3,10 +3,10 @@
 Paper, Sec. IV-B and Tables I-II: five models (A-E) trained on the same demonstrations and each
 tried 30 times per initial bag state; Table I gives the success rates, Table II the fingertip
 loads of B (without tactility) and D (with it) in states (i) and (iii). Here a *variant* is a
-``ModelConfig``: one of A-E or any change of it, e.g. ``ModelConfig(num_points=8)``.
+``ModelConfig``: one of A-E or any change of it, e.g. ``ModelConfig(num_points=4)``.
 
     from zipdpl.experiment import experiment, summary
-    result = experiment(ModelConfig(num_points=8))  # the class setting, seeds 0 and 1, beside D
+    result = experiment(ModelConfig(num_points=4))  # the class setting, seeds 0 and 1, beside D
     print(summary(result))                          # bags opened per seed, and the verdict
     row = train_and_evaluate("B", setting="paper", seed=1)  # one run, as `reproduce` makes them
 
@@ -103,7 +103,7 @@ def default_demos(data=None) -> str:
 
 def run_name(name: str, setting: str, seed: int, data: str, changes: dict) -> str:
     """The run folder's name: the variant, the setting, what was changed on top of the setting
-    and the demos if not ``data/demos``, the training seed; e.g. ``D+num_points=8_class_s0`` or
+    and the demos if not ``data/demos``, the training seed; e.g. ``D+num_points=4_class_s0`` or
     ``B_paper+epochs=450_s1``. Runs of other settings never share a folder."""
     extra = "".join(f"+{k}={v}" for k, v in sorted(changes.items()))
     if str(data) != COLLECTED_DEMOS:
@@ -146,7 +146,7 @@ def experiment(
 
     ``seeds``: the training seeds, at least two for a verdict (one gives "spread unknown").
     ``runs``: the folder of the run folders (``out/experiments/<run_name>``, e.g.
-    ``D+num_points=8_class+data=sample_s0`` and ``D_class+data=sample_s0``). The other arguments
+    ``D+num_points=4_class+data=sample_s0`` and ``D_class+data=sample_s0``). The other arguments
     are ``train_and_evaluate``'s, the same for both models.
 
     Returns a dict: ``name`` (the variant's, ``zipdpl.model.model_name``), ``setting``,

@@ -38,13 +38,18 @@ from zipdpl.tactile import CHANNELS, COLS, ROWS, make_tactile_decoder, make_tact
 @dataclass(frozen=True)
 class ModelConfig:
     """Sizes and switches of ``DeepPredictiveModel``; defaults are model D as this project trains
-    it: the paper's model D with its joints predicted as a step (``joint_output``). The paper's
-    own form is ``ModelConfig(joint_output="angle")``, named "D+joint_output=angle"."""
+    it: the paper's model D with its joints predicted as a step (``joint_output``), eight
+    attention points (``num_points``) and the change of the reading beside the reading
+    (``tactile_output``). The paper's own form is ``ModelConfig(**PAPER_FORM)``, named
+    "D+joint_output=angle+num_points=4+..." (its fields one by one: ``PAPER_FORM``)."""
 
     image_size: int = 64
     """H_i = W_i: the camera image is image_size x image_size x 3 (the paper: 64)."""
-    num_points: int = 4
-    """Number of attention points (the paper: four points, K = 2 x 4 coordinates)."""
+    num_points: int = 8
+    """Number of attention points (the paper: four points, K = 2 x 4 coordinates; this project's
+    recipe: eight, which draw the predicted image below the trial's mean frame where four do not,
+    and make the training seeds agree: 84-90 of 90 on five seeds against four points' 74-89;
+    docs/research-log.md, "Eight attention points on five training seeds")."""
     joints: int = 8
     """M, joint angles: 7 arm joints + the gripper (the paper: M = 8)."""
     hidden: int = 100
@@ -94,10 +99,11 @@ class ModelConfig:
     """"cnn" (model D) or "fc" (model E): how tactile features are extracted."""
     tactile_features: int = 16
     """Size of the tactile feature vector fed to the LSTM."""
-    tactile_output: str = "reading"
+    tactile_output: str = "step"
     """What the tactile decoder predicts. "reading" (the paper): the tactility at t+1 itself, the
-    decoder's sigmoid y in [0, 1]. "step" (not in the paper; as ``joint_output``): the change from
-    the present reading, p^_{t+1} = p_t + tactile_step_range x (y - 0.5). The readings change
+    decoder's sigmoid y in [0, 1]. "step" (this project's recipe, not in the paper; as
+    ``joint_output``): the change from the present reading, p^_{t+1} = p_t + tactile_step_range x
+    (y - 0.5), with the reading head and detached (the two fields below). The readings change
     little from tick to tick (copying p_t errs by about 0.015 N per taxel and axis, where a
     scaled unit of the normal axis is 8.6 N), which the reading form must rebuild through the
     tactile features and the LSTM every tick; docs/training.md measures both."""
@@ -105,19 +111,20 @@ class ModelConfig:
     """With tactile_output="step": the width of the changes the decoder can express, in scaled
     units: 1 covers changes of +-0.5 (the demos' largest per tick and taxel: 0.6 at the 99th
     percentile, onsets of contact)."""
-    tactile_reading_head: bool = False
-    """Not in the paper; with tactile_output="step": a second tactile decoder, on the same
-    tactile code of the LSTM, predicts the reading at t+1 itself (the paper's form), and its
+    tactile_reading_head: bool = True
+    """Not in the paper (the recipe); with tactile_output="step": a second tactile decoder, on the
+    same tactile code of the LSTM, predicts the reading at t+1 itself (the paper's form), and its
     error joins the loss beside the step's (``losses.combined_loss``: g_p + g_p,reading). The
     prediction stays the step's. The reading asks the shared layers to carry where the contact
     is, which the step, a nudge of the present reading, does not (docs/research-log.md, "The
     change of the reading with the recipe's heatmaps")."""
-    tactile_step_detached: bool = False
-    """Not in the paper; with tactile_reading_head: the step's decoder reads the tactile code
-    without its gradient, so the shared layers learn from the reading's error alone, as the
-    paper's model does, and the change of the reading is predicted from what they learn for it.
-    It asks whether the change of the reading costs the closed loop through the shared layers
-    (docs/research-log.md, "The change of the reading, detached")."""
+    tactile_step_detached: bool = True
+    """Not in the paper (the recipe); with tactile_reading_head: the step's decoder reads the
+    tactile code without its gradient, so the shared layers learn from the reading's error alone,
+    as the paper's model does, and the change of the reading is predicted from what they learn
+    for it. With it the predicted tactility errs 1.03-1.08x copying the present reading, where the
+    paper's form errs 12-15x, and the closed loop keeps the reading form's (docs/research-log.md,
+    "The change of the reading, detached"; the paper's form: ``PAPER_TACTILE``)."""
     joint_output: str = "step"
     """What the joint head predicts. "step" (this project's recipe, not in the paper): the step
     from the present joints, a^_{t+1} = a_t + step_range x (y - 0.5), where y in [0, 1] is what
@@ -191,10 +198,19 @@ class ModelConfig:
         }
 
 
-# The paper's Evaluation, models (A)-(E), each with the joint output of ``ModelConfig``'s default.
+PAPER_TACTILE = dict(
+    tactile_output="reading", tactile_reading_head=False, tactile_step_detached=False
+)
+"""The paper's tactile decoder: the reading at t+1 itself, one decoder (what a model without
+tactility has too, where the three fields mean nothing)."""
+PAPER_FORM = dict(joint_output="angle", num_points=4, **PAPER_TACTILE)
+"""The fields in which this project's recipe departs from the paper's model (``ModelConfig``)."""
+
+# The paper's Evaluation, models (A)-(E), each with the recipe's fields of ``ModelConfig``'s
+# defaults (the tactile decoder's where it has tactility).
 VARIANTS: dict[str, ModelConfig] = {
-    "A": ModelConfig(use_smt=False, use_tactile=False),  # base: the 2021 spatial-attention model
-    "B": ModelConfig(use_smt=True, use_tactile=False),  # with SMT, without tactility
+    "A": ModelConfig(use_smt=False, use_tactile=False, **PAPER_TACTILE),  # base: the 2021 model
+    "B": ModelConfig(use_smt=True, use_tactile=False, **PAPER_TACTILE),  # SMT, no tactility
     "C": ModelConfig(use_smt=False, use_tactile=True),  # with tactility (CNN), without SMT
     "D": ModelConfig(use_smt=True, use_tactile=True, tactile_encoder="cnn"),  # ours
     "E": ModelConfig(use_smt=True, use_tactile=True, tactile_encoder="fc"),  # tactility via FC
@@ -203,9 +219,11 @@ VARIANTS: dict[str, ModelConfig] = {
 
 def nearest_variant(cfg: "ModelConfig | str") -> tuple[str, dict]:
     """A model given as "A".."E" or as a ``ModelConfig`` -> (the nearest of the paper's models,
-    the fields ``cfg`` changes in it). The nearest has the fewest differing fields (ties go to D,
-    then A-E), so ``ModelConfig(num_points=8)`` is ("D", {"num_points": 8}) and the paper's
-    form of D, ``ModelConfig(joint_output="angle")``, is ("D", {"joint_output": "angle"})."""
+    the fields ``cfg`` changes in it). The paper's models are told apart by SMT and tactility
+    (``use_smt``, ``use_tactile``): the nearest is one with the same two, with the fewest
+    differing fields (ties go to D, then A-E). So ``ModelConfig(num_points=4)`` is ("D",
+    {"num_points": 4}) and the paper's form of D, ``ModelConfig(**PAPER_FORM)``, is D with the
+    fields of ``PAPER_FORM``."""
     if isinstance(cfg, str):
         get_variant(cfg)  # checks the name
         return cfg, {}
@@ -213,7 +231,10 @@ def nearest_variant(cfg: "ModelConfig | str") -> tuple[str, dict]:
         raise ValueError(f"cfg: expected a model name 'A'..'E' or a ModelConfig, got {cfg!r}")
     best = None
     for name in ["D", *sorted(set(VARIANTS) - {"D"})]:
-        diff = cfg.differences(VARIANTS[name])
+        v = VARIANTS[name]
+        if (v.use_smt, v.use_tactile) != (cfg.use_smt, cfg.use_tactile):
+            continue
+        diff = cfg.differences(v)
         if best is None or len(diff) < len(best[1]):
             best = (name, diff)
     return best
@@ -222,13 +243,14 @@ def nearest_variant(cfg: "ModelConfig | str") -> tuple[str, dict]:
 def model_name(cfg: "ModelConfig | str") -> str:
     """The one name of a model, for checkpoints, training runs and table rows: the nearest of
     the paper's models and what ``cfg`` changes in it (``nearest_variant``), e.g. "D",
-    "D+num_points=8", "D+joint_output=angle" (the paper's own joint output)."""
+    "D+num_points=4" (the paper's four points), "D+joint_output=angle" (the paper's own joint
+    output)."""
     variant, overrides = nearest_variant(cfg)
     return variant + "".join(f"+{k}={v}" for k, v in sorted(overrides.items()))
 
 
 def get_variant(name: str, **overrides) -> ModelConfig:
-    """``VARIANTS[name]`` with any field overridden, e.g. ``get_variant("D", num_points=8)``."""
+    """``VARIANTS[name]`` with any field overridden, e.g. ``get_variant("D", num_points=4)``."""
     if name not in VARIANTS:
         raise ValueError(f"variant: expected one of {sorted(VARIANTS)}, got {name!r}")
     return replace(VARIANTS[name], **overrides)

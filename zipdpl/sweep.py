@@ -1,11 +1,11 @@
 """A sweep: many variants of the model over training seeds, each beside model D, in one table.
 
-    python -m zipdpl sweep --variant D+num_points=8 --variant B+hidden=50 --seeds 0 1
+    python -m zipdpl sweep --variant D+num_points=16 --variant B+hidden=50 --seeds 0 1
     python -m zipdpl sweep --variants class.txt --cluster auto   # one variant a line, # comments
 
 A variant is written as the tables name it (``zipdpl.model.model_name``): one of the paper's
 models A-E, then ``+FIELD=VALUE`` for each ``ModelConfig`` field it changes, e.g.
-``D+num_points=8`` or ``C+hidden=50+tactile_features=16``. Each (variant, training seed), and model
+``D+num_points=16`` or ``C+hidden=50+tactile_features=16``. Each (variant, training seed), and model
 D for the same seeds, is one ``zipdpl.experiment.train_and_evaluate`` run, as ``experiment`` makes
 them (docs/variants.md): in ``<runs>/<run_name>`` (default out/experiments/), so that model D's
 runs and any finished run are reused by the next sweep of the same setting and demos. The runs
@@ -49,7 +49,7 @@ ROWS = "out/sweep/rows"  # where the sweep keeps its rows unless told otherwise
 
 
 def parse_variant(text: str, overrides: dict | None = None) -> ModelConfig:
-    """A variant's name ("D+num_points=8") -> its ``ModelConfig``; ``overrides``: fields set first
+    """A variant's name ("D+num_points=16") -> its ``ModelConfig``; ``overrides``: fields set first
     in every model (e.g. a test's small sizes). Refused, naming what is wrong, where the name is
     not a model letter and ``+FIELD=VALUE`` parts of ``ModelConfig`` fields."""
     letter, *parts = text.strip().split("+")
@@ -61,7 +61,7 @@ def parse_variant(text: str, overrides: dict | None = None) -> ModelConfig:
         if not sep or key not in known:
             raise ValueError(
                 f"variant {text!r}: {part!r} is not FIELD=VALUE of a ModelConfig field; expected "
-                f"e.g. D+num_points=8, fields: {', '.join(sorted(known))}"
+                f"e.g. D+num_points=16, fields: {', '.join(sorted(known))}"
             )
         changes[key] = _value(value.strip())
     try:
@@ -130,7 +130,7 @@ def sweep(
         for v in variants
     ]
     if not cfgs:
-        raise ValueError("variants: expected at least one variant, e.g. D+num_points=8")
+        raise ValueError("variants: expected at least one variant, e.g. D+num_points=16")
     base = get_variant(BASELINE, **(overrides or {}))
     models = {model_name(c): c for c in [base, *cfgs]}  # D first; a variant named twice once
     for name, cfg in models.items():  # a model that cannot be built: refused before any run
@@ -272,7 +272,7 @@ def main(argv=None) -> int:
         action="append",
         default=[],
         metavar="NAME",
-        help="a variant, e.g. D+num_points=8 (repeatable)",
+        help="a variant, e.g. D+num_points=16 (repeatable)",
     )
     p.add_argument("--variants", metavar="FILE", help="a file of variant names, one a line")
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1], help="training seeds")

@@ -132,13 +132,15 @@ class TrainConfig:
     """alpha from ``alpha_end_epoch`` on (the paper: 0.1)."""
     alpha_end_epoch: int | None = None
     """Epoch from which alpha = alpha_end; None: a tenth of the epochs (paper: 1000 of 10,000)."""
-    average_epochs: int = 0
+    average_epochs: int | None = None
     """Not in the paper: the model a run keeps (its checkpoint's ``model``, what the policy
-    loads) is the mean of the weights at the end of each of the last ``average_epochs`` epochs
-    (0: the last epoch's weights, the paper). Averaging the late epochs' weights (Izmailov et al.
-    2018, "Averaging weights leads to wider optima", SWA) smooths out the last updates' noise;
-    measured against the spread between training seeds in docs/research-log.md. The loss log
-    and validation follow the weights being trained."""
+    loads) is the mean of the weights at the end of each of the last ``average_epochs`` epochs;
+    None (the recipe): the last fifth of the run (30 of the 150 epochs; ``averaged_epochs()``);
+    0: the last epoch's weights, the paper. Averaging the late epochs' weights (Izmailov et al.
+    2018, "Averaging weights leads to wider optima", SWA) smooths out the last updates' noise:
+    with eight points, two training seeds' last weights open 74 and 80 of 90 where their averages
+    open 86 and 83 (docs/research-log.md, "The four-point candidate on this host, beside eight
+    points"). The loss log and validation follow the weights being trained."""
     checkpoint_every: int = 10
     """Write checkpoint.pt every this many epochs (and at the end)."""
     val_every: int = 10
@@ -165,7 +167,7 @@ class TrainConfig:
         return get_variant(self.variant, **self.overrides)
 
     def name(self) -> str:
-        """The model trained (``zipdpl.model.model_name``): "D", or "D+num_points=8"."""
+        """The model trained (``zipdpl.model.model_name``): "D", or "D+num_points=4"."""
         return model_name(self.model_config())
 
     def joints_weight(self) -> float:
@@ -177,6 +179,11 @@ class TrainConfig:
         """The weights of g_i, g_p and g_a in g (``image_weight``, ``tactile_weight``,
         ``joints_weight()``)."""
         return LossWeights(self.image_weight, self.tactile_weight, self.joints_weight())
+
+    def averaged_epochs(self) -> int:
+        """How many of the last epochs the kept model averages (``average_epochs``; None: a
+        fifth of the run, rounded down)."""
+        return self.epochs // 5 if self.average_epochs is None else self.average_epochs
 
     def schedule(self) -> AlphaSchedule:
         end = self.alpha_end_epoch or max(1, self.epochs // 10)
@@ -314,7 +321,7 @@ def train(
             bar.set_postfix({k: f"{row[k]:.4g}" for k in ("total", "image", "joints") if k in row})
             if on_epoch is not None:
                 on_epoch(epoch, model, row)
-            if epoch >= tc.epochs - tc.average_epochs:
+            if epoch >= tc.epochs - tc.averaged_epochs():
                 average = WeightAverage.add(average, model)
             if (epoch + 1) % tc.checkpoint_every == 0 or epoch + 1 == tc.epochs:
                 state = _training_state(model, opt, gen, epoch + 1, alpha, average)
@@ -381,8 +388,8 @@ def check_config(tc: TrainConfig):
     for name in ("alpha_start", "alpha_end"):
         check_number(name, getattr(tc, name), 0, 1, lo_open=True, hi_open=False)
     check_int("alpha_end_epoch", tc.alpha_end_epoch, 1, none=True, what="epochs")
-    check_int("average_epochs", tc.average_epochs, 0, what="epochs")
-    if tc.average_epochs > tc.epochs:
+    check_int("average_epochs", tc.average_epochs, 0, none=True, what="epochs")
+    if tc.average_epochs is not None and tc.average_epochs > tc.epochs:
         raise ValueError(
             f"average_epochs: expected at most the run's {tc.epochs} epochs, "
             f"got {tc.average_epochs}"

@@ -4,7 +4,7 @@
     python -m zipdpl train ... --resume              # continue an interrupted run exactly
     python -m zipdpl train ... --overwrite           # replace the run in --out
     python -m zipdpl train ... --full                # the paper's setting (10,000 epochs; a GPU)
-    python -m zipdpl train ... --set num_points=8    # any ModelConfig field
+    python -m zipdpl train ... --set num_points=4    # any ModelConfig field
     python -m zipdpl train ... --release D.pt        # also write the checkpoint for committing
     python -m zipdpl train ... --resume --release last.pt --release-weights last
                                                      # a finished averaging run's last weights
@@ -29,6 +29,7 @@ import zipdpl
 from zipdpl.atomic import check_writable
 from zipdpl.checkpoint import RELEASE_WEIGHTS, RUN_CHECKPOINT, load_checkpoint, release_checkpoint
 from zipdpl.fastmode import say
+from zipdpl.model import PAPER_FORM
 from zipdpl.runlock import run_lock
 from zipdpl.train import (
     DEFAULT_EPOCHS,
@@ -75,12 +76,15 @@ FULL = {
     "window": None,
     "window_to_end": False,
     "labels": "next_joints",
+    "average_epochs": 0,
 }
 """What ``--full`` sets of ``TrainConfig``: the paper's setting. 10,000 epochs of whole sequences at
-Adam's lr 1e-3, alpha's ramp over the first 1,000, g_a as printed, the next joints as labels; and
-of the model, ``FULL_MODEL``. A flag typed beside it wins."""
-FULL_MODEL = {"joint_output": "angle"}
-"""What ``--full`` sets of the model: the joints at t+1 as its output (the paper's)."""
+Adam's lr 1e-3, alpha's ramp over the first 1,000, g_a as printed, the next joints as labels, the
+last epoch's weights kept (no average); and of the model, ``FULL_MODEL``. A flag typed beside it
+wins."""
+FULL_MODEL = dict(PAPER_FORM)
+"""What ``--full`` sets of the model: the paper's form (``zipdpl.model.PAPER_FORM``: the joints at
+t+1 as its output, four attention points, the reading as the tactile decoder's output)."""
 FAST_EPOCHS = 2  # epochs in the fast mode (ZIPDPL_FAST=1) unless --epochs is typed
 
 
@@ -102,15 +106,16 @@ def parser(prog: str = "python -m zipdpl train", description: str | None = None)
         "--full",
         action="store_true",
         help=f"the paper's setting: {PAPER_EPOCHS} epochs of whole sequences at lr 1e-3, alpha's "
-        "ramp over the first 1000, --joint-loss paper, --labels next_joints, and the model's "
-        "joint output the angle (--set joint_output=angle; for a GPU); flags typed beside it win",
+        "ramp over the first 1000, --joint-loss paper, --labels next_joints, no weight average, "
+        "and the paper's model (the angle as the joint output, four points, the reading as the "
+        "tactile output); for a GPU; flags typed beside it win",
     )
     p.add_argument(
         "--set",
         action="append",
         default=[],
         metavar="FIELD=VALUE",
-        help="override a ModelConfig field, e.g. --set num_points=8 (repeatable)",
+        help="override a ModelConfig field, e.g. --set num_points=4 (repeatable)",
     )
     run = p.add_mutually_exclusive_group()
     run.add_argument("--resume", action="store_true", help="continue the run in --out")

@@ -39,6 +39,9 @@ def test_feedback_is_a_closed_loop_of_steps(variant, feedback):
     cfg = small(variant)
     model = DeepPredictiveModel(cfg).eval()
     image, tactile, joints = inputs(cfg, seed=2)
+    # within [0.25, 0.75]: T fed-back steps of at most step_range / 2 each stay in [0, 1]
+    assert T * cfg.step_range / 2 <= 0.25
+    joints = 0.25 + 0.5 * joints
     with torch.no_grad():
         full = forward_with_feedback(model, image, tactile, joints, feedback)
         state, prev = None, None

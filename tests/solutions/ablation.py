@@ -11,4 +11,4 @@ def my_standard_error(successes, trials):
 
 
 def my_variant():
-    return ModelConfig(num_points=8)  # model D with twice the attention points
+    return ModelConfig(num_points=4)  # model D with the paper's four attention points

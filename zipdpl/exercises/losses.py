@@ -234,16 +234,18 @@ def check_tactile_loss(fn) -> bool:
 
 
 def _total_loss_cases():
-    """(name, model, image, tactile, joints) for models D (the paper's angle output) and A."""
+    """(name, model, image, tactile, joints) for models D and A in the paper's form (its joint
+    output and its one tactile decoder, the reading: Eq. (TotalLoss) as printed)."""
     import dataclasses
 
     import torch
 
-    from zipdpl.model import VARIANTS, DeepPredictiveModel
+    from zipdpl.model import PAPER_TACTILE, VARIANTS, DeepPredictiveModel
 
     cases = []
     for name in ("D", "A"):
-        cfg = dataclasses.replace(VARIANTS[name], joint_output="angle", bins=50, hidden=16)
+        paper = dict(joint_output="angle", **PAPER_TACTILE)
+        cfg = dataclasses.replace(VARIANTS[name], **paper, bins=50, hidden=16)
         torch.manual_seed(8)
         model = DeepPredictiveModel(cfg).eval()
         g = torch.Generator().manual_seed(9)

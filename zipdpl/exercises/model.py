@@ -40,10 +40,11 @@ def _models(model):
     """The learner's notebook model (model D) and a model B of the same sizes beside it."""
     import dataclasses
 
-    from zipdpl.model import DeepPredictiveModel
+    from zipdpl.model import PAPER_TACTILE, DeepPredictiveModel
 
     torch.manual_seed(11)
-    b = DeepPredictiveModel(dataclasses.replace(model.cfg, use_tactile=False)).eval()
+    b_cfg = dataclasses.replace(model.cfg, use_tactile=False, **PAPER_TACTILE)
+    b = DeepPredictiveModel(b_cfg).eval()
     return [("model D", model.eval()), ("model B (no tactility)", b)]
 
 
