@@ -539,6 +539,28 @@ def test_weight_average_without_its_count_is_refused_on_resume(demos, tmp_path):
         train(tc, resume=True, progress_bar=False)
 
 
+def test_the_default_average_is_the_last_fifth_of_the_run(demos, tmp_path):
+    """``average_epochs=None`` (the recipe's): a fifth of the epochs, rounded down, by hand; a
+    10-epoch run keeps exactly what ``average_epochs=2`` keeps, not the last weights; its released
+    checkpoint has no last weights left to release."""
+    from zipdpl.train import TrainConfig
+
+    for epochs, want in ((150, 30), (40, 8), (10, 2), (4, 0)):
+        assert TrainConfig(epochs=epochs).averaged_epochs() == want, epochs
+    assert TrainConfig(epochs=150, average_epochs=7).averaged_epochs() == 7
+    runs = {}
+    for name, n in (("default", None), ("two", 2), ("none", 0)):
+        tc = tiny_config(demos, tmp_path / name, epochs=10, average_epochs=n)
+        runs[name] = load_checkpoint(train(tc, progress_bar=False)[1])
+    kept = {k: runs[k]["model"] for k in runs}
+    assert all(torch.equal(v, kept["two"][k]) for k, v in kept["default"].items())
+    assert not all(torch.equal(v, kept["none"][k]) for k, v in kept["default"].items())
+    assert runs["default"]["average_count"] == 2
+    released = release_checkpoint(tmp_path / "default" / "checkpoint.pt", tmp_path / "r.pt")
+    with pytest.raises(ValueError, match="the average of 2 epochs"):
+        release_checkpoint(released, tmp_path / "last.pt", weights="last")
+
+
 def test_weight_average_longer_than_the_run_is_refused(demos, tmp_path):
     with pytest.raises(ValueError, match="average_epochs: expected at most the run's 3 epochs"):
         train(tiny_config(demos, tmp_path, epochs=3, average_epochs=4), progress_bar=False)

@@ -82,3 +82,19 @@ def model_inputs(cfg, b=B, t=T, seed=0):
     tactile = torch.rand(b, t, 6, 4, 4, generator=g)  # (B, T, 6, 4, 4)
     joints = torch.rand(b, t, cfg.joints, generator=g)  # (B, T, M)
     return image, tactile, joints
+
+
+def adam_rates(monkeypatch) -> list:
+    """The learning rate of every Adam step taken from now on (``monkeypatch.undo()`` stops the
+    recording): what a learning-rate schedule looks like from inside the optimizer."""
+    import torch
+
+    seen = []
+    real = torch.optim.Adam.step
+
+    def spy(self, *a, **k):
+        seen.append(self.param_groups[0]["lr"])
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(torch.optim.Adam, "step", spy)
+    return seen

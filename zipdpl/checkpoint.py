@@ -50,6 +50,13 @@ TRAINING_STATE = ("optimizer", "rng", "torch_rng", "weights_in_training", "avera
 """What a released checkpoint leaves out: what only a resumed run reads."""
 
 
+def averaged_epochs(average_epochs: int | None, epochs: int) -> int:
+    """How many of a run's last epochs its kept model averages: ``average_epochs``, or a fifth of
+    the ``epochs`` (rounded down) where it is None, the recipe's (``TrainConfig.average_epochs``;
+    here so that a released checkpoint's record can be read without the trainer)."""
+    return epochs // 5 if average_epochs is None else average_epochs
+
+
 def config_to_dict(cfg: ModelConfig) -> dict:
     """A ``ModelConfig`` as plain values (tuples as lists), as stored in a checkpoint."""
     return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(cfg).items()}
@@ -271,9 +278,7 @@ def release_checkpoint(src, dst, weights: str = "kept") -> Path:
         ckpt["model"] = ckpt["weights_in_training"]
     elif weights == "last" and "optimizer" not in ckpt:
         saved = ckpt.get("train_config", {})
-        averaged = saved.get("average_epochs", 0)
-        if averaged is None:  # the recipe's: a fifth of the run (TrainConfig.averaged_epochs)
-            averaged = saved.get("epochs", 0) // 5
+        averaged = averaged_epochs(saved.get("average_epochs", 0), saved.get("epochs", 0))
         if averaged:  # a released average: the last weights are gone
             raise ValueError(
                 f"{src}: its model is the average of {averaged} epochs and it holds no "

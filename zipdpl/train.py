@@ -52,6 +52,7 @@ import zipdpl
 from zipdpl.atomic import write_text
 from zipdpl.checkpoint import (
     RUN_CHECKPOINT,
+    averaged_epochs,
     check_resumable,
     config_to_dict,
     load_checkpoint,
@@ -183,7 +184,7 @@ class TrainConfig:
     def averaged_epochs(self) -> int:
         """How many of the last epochs the kept model averages (``average_epochs``; None: a
         fifth of the run, rounded down)."""
-        return self.epochs // 5 if self.average_epochs is None else self.average_epochs
+        return averaged_epochs(self.average_epochs, self.epochs)
 
     def schedule(self) -> AlphaSchedule:
         end = self.alpha_end_epoch or max(1, self.epochs // 10)

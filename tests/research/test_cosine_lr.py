@@ -4,8 +4,7 @@ without the hook (or a constant-rate run with it) is refused."""
 
 import numpy as np
 import pytest
-import torch
-from tiny import assert_resume_is_exact, tiny_checkpoint, tiny_config
+from tiny import adam_rates, assert_resume_is_exact, tiny_checkpoint, tiny_config
 
 from zipdpl.checkpoint import load_checkpoint
 from zipdpl.research.cosine_lr import COSINE, cosine_lr
@@ -14,14 +13,7 @@ from zipdpl.train import read_log, train
 
 def test_cosine_lr_per_epoch_and_exact_resume(demos, tmp_path, monkeypatch):
     """Counted in epochs (not batches: 2 batches per epoch here), seen by Adam's steps."""
-    seen = []
-    real = torch.optim.Adam.step
-
-    def spy(self, *a, **k):
-        seen.append(self.param_groups[0]["lr"])
-        return real(self, *a, **k)
-
-    monkeypatch.setattr(torch.optim.Adam, "step", spy)
+    seen = adam_rates(monkeypatch)
     kw = dict(epochs=4, lr=2e-3)
     whole = tiny_checkpoint(demos, tmp_path / "whole", hooks=COSINE, **kw)
     monkeypatch.undo()

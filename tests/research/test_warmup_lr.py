@@ -5,7 +5,7 @@ is refused."""
 
 import pytest
 import torch
-from tiny import assert_resume_is_exact, tiny_checkpoint, tiny_config
+from tiny import adam_rates, assert_resume_is_exact, tiny_checkpoint, tiny_config
 
 from zipdpl.checkpoint import load_checkpoint
 from zipdpl.research.warmup_lr import main, warmup_hooks
@@ -14,14 +14,7 @@ from zipdpl.train import read_log, train
 
 def test_warmup_per_epoch_and_exact_resume(demos, tmp_path, monkeypatch):
     """Counted in epochs (not batches: 2 batches per epoch here), seen by Adam's steps."""
-    seen = []
-    real = torch.optim.Adam.step
-
-    def spy(self, *a, **k):
-        seen.append(self.param_groups[0]["lr"])
-        return real(self, *a, **k)
-
-    monkeypatch.setattr(torch.optim.Adam, "step", spy)
+    seen = adam_rates(monkeypatch)
     kw = dict(epochs=5, lr=2e-3)
     whole = tiny_checkpoint(demos, tmp_path / "whole", hooks=warmup_hooks(3), **kw)
     monkeypatch.undo()
@@ -57,7 +50,9 @@ def test_resuming_with_another_warmup_is_refused(demos, tmp_path):
 
 @pytest.mark.parametrize("bad", [0, -2, 1.5, True])
 def test_bad_lengths_are_refused(bad):
-    with pytest.raises(ValueError, match=f"warmup_epochs={bad!r}: expected a whole number"):
+    with pytest.raises(
+        ValueError, match=f"warmup_epochs: expected an integer >= 1 epochs, got {bad!r}"
+    ):
         warmup_hooks(bad)
 
 

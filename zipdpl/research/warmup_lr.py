@@ -22,6 +22,7 @@ weights and the batches are the seed's, as without the warm-up, so runs pair see
 
 import sys
 
+from zipdpl.checks import check_int
 from zipdpl.train import Hooks, TrainConfig
 
 
@@ -32,8 +33,7 @@ def warmup_lr(tc: TrainConfig, epoch: int, warmup_epochs: int) -> float:
 
 def warmup_hooks(warmup_epochs: int) -> Hooks:
     """``zipdpl.train.Hooks`` with a warm-up over ``warmup_epochs`` epochs (at least 1)."""
-    if not isinstance(warmup_epochs, int) or isinstance(warmup_epochs, bool) or warmup_epochs < 1:
-        raise ValueError(f"warmup_epochs={warmup_epochs!r}: expected a whole number of epochs >= 1")
+    check_int("warmup_epochs", warmup_epochs, 1, what="epochs")
     return Hooks(
         lr=lambda tc, epoch: warmup_lr(tc, epoch, warmup_epochs),
         settings={"lr_schedule": "warmup", "warmup_epochs": warmup_epochs},
