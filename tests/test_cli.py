@@ -54,14 +54,17 @@ def test_help_lists_the_core_then_the_research_commands(capsys):
     for command in ("bench", "collect", "train", "evaluate", "reproduce", "demo"):
         assert f"\n  {command} " in core
     research_commands = ("blend", "dart", "noise", "smoothing", "burn-in", "feedback")
-    for command in (*research_commands, "cosine-lr", "warmup-lr"):
+    for command in (*research_commands, "cosine-lr", "warmup-lr", "state-weight"):
         assert f"\n  {command} " in research and command not in core
 
 
 @pytest.mark.parametrize(
     "command",
-    ["blend", "dart", "noise", "smoothing", "burn-in", "feedback", "cosine-lr", "warmup-lr"],
-)
+    [
+        "blend", "dart", "noise", "smoothing", "burn-in", "feedback", "cosine-lr", "warmup-lr",
+        "state-weight",
+    ],
+)  # fmt: skip
 def test_research_commands_dispatch(command, capsys):
     with pytest.raises(SystemExit) as e:
         main([command, "--help"])

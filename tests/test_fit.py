@@ -70,6 +70,36 @@ def test_errors_are_the_proposals_minus_the_experts_commands(env, ckpt):
     )
 
 
+def test_a_held_frame_gives_the_policy_the_first_frame_and_the_expert_the_scene(env, ckpt):
+    """``hold_frame``: the proposals are the policy's on the trial's joints and tactility with the
+    first frame at every tick (stepped by hand here); the expert's commands, and so the baselines,
+    are those of the trial without it; the proposals differ from the frames' own."""
+    seed, state = 2001, "i"
+    seen = trial_errors(env, Policy.from_checkpoint(ckpt, warmup_ticks=0), seed, state)
+    held = trial_errors(env, Policy.from_checkpoint(ckpt, warmup_ticks=0), seed, state, True)
+    rec = run_episode(env, ScriptedExpert(env), seed, state, record=True)["frames"]
+    a = np.array(rec["action"], np.float64)[:, :7]  # (T, 7)
+    policy = Policy.from_checkpoint(ckpt, warmup_ticks=0)
+    policy.reset()
+    model = np.array(
+        [policy.act({"image": rec["image"][0], "tactile": rec["tactile"][t],
+                     "joints": rec["joints"][t]})[:7] for t in range(len(a))],
+        np.float64,
+    )  # fmt: skip
+    np.testing.assert_allclose(held["model"], model - a, atol=1e-9)
+    for k in ("stand_still", "constant_velocity"):
+        np.testing.assert_array_equal(held[k], seen[k])
+    assert np.abs(held["model"] - seen["model"]).max() > 1e-6  # the frames reach the commands
+
+
+def test_the_command_says_the_frame_was_held(ckpt, tmp_path, capsys):
+    out = tmp_path / "fit.json"
+    argv = ["fit", "--checkpoint", str(ckpt), "--trials", "1", "--states", "i", "--hold-frame"]
+    assert main(argv + ["--json", str(out)]) == 0
+    assert "the policy saw each trial's first frame throughout" in capsys.readouterr().out
+    assert json.loads(out.read_text())["hold_frame"] is True
+
+
 def test_bias_and_spread_are_per_trial_mean_and_std():
     rng = np.random.default_rng(0)
     trials = [

@@ -583,6 +583,31 @@ def test_joint_output_is_checked():
         ModelConfig(points_output="point")
     with pytest.raises(ValueError, match="points_step_range"):
         ModelConfig(points_step_range=0.0)
+    with pytest.raises(ValueError, match="encoder_padding: expected 'zeros' or 'replicate'"):
+        ModelConfig(encoder_padding="reflect")
+
+
+def test_replicate_padding_hides_the_border():
+    """A frame of one colour: with the encoder's convolutions padded by the edge's pixels
+    ("replicate") every cell of every map sees the same input, so each map is one value, and
+    each attention point the map's centre; zero padding makes the border cells differ (what lets
+    a map find the border). The initial weights are the same under one seed."""
+    torch.manual_seed(0)
+    zeros = DeepPredictiveModel(ModelConfig())
+    torch.manual_seed(0)
+    rep = DeepPredictiveModel(ModelConfig(encoder_padding="replicate"))
+    pairs = zip(zeros.state_dict().values(), rep.state_dict().values(), strict=True)
+    assert all(torch.equal(a, b) for a, b in pairs)
+    frame = torch.full((1, 3, 64, 64), 0.4)
+    flat = rep._image_maps(frame)  # (1, 2K, 16, 16)
+    spread = (flat.amax((2, 3)) - flat.amin((2, 3))).abs().max().item()
+    assert spread < 1e-5
+    assert (
+        zeros._image_maps(frame).amax((2, 3)) - zeros._image_maps(frame).amin((2, 3))
+    ).max() > 1e-2
+    k = rep.cfg.num_points
+    points = rep.soft_argmax(flat[:, :k])  # (1, K, 2): a uniform map's mean, the centre
+    assert torch.allclose(points, torch.full_like(points, 0.5), atol=1e-5)
 
 
 @pytest.mark.parametrize("variant", "AD")

@@ -111,6 +111,7 @@ def _tiny_argv(demos, out, epochs=1):
         ("feedback", ["--feedback", "0.5"], {"feedback": 0.5}),
         ("cosine-lr", [], {"lr_schedule": "cosine"}),
         ("warmup-lr", ["--warmup-epochs", "1"], {"lr_schedule": "warmup", "warmup_epochs": 1}),
+        ("state-weight", ["--weight", "iii=2"], {"state_weights": "iii=2"}),
     ],
 )
 def test_the_research_commands_train_with_their_hooks(demos, tmp_path, command, flags, recorded):
@@ -122,5 +123,6 @@ def test_the_research_commands_train_with_their_hooks(demos, tmp_path, command, 
     assert main([command, *flags, *_tiny_argv(demos, run)]) == 0
     saved = load_checkpoint(run / "checkpoint.pt")["train_config"]
     assert {k: saved[k] for k in recorded} == recorded
-    assert not {"burn_in", "feedback", "lr_schedule", "warmup_epochs"} - set(recorded) & set(saved)
+    studies = {"burn_in", "feedback", "lr_schedule", "warmup_epochs", "state_weights"}
+    assert not studies - set(recorded) & set(saved)
     assert (saved["epochs"], saved["window"], saved["overrides"]["hidden"]) == (1, 5, 16)

@@ -22,6 +22,7 @@ research (measured, not adopted: docs/research-log.md; code in zipdpl/research/)
   feedback       train on a share of the model's own joint predictions
   cosine-lr      train with a cosine learning rate
   warmup-lr      train with a learning-rate warm-up over the first epochs
+  state-weight   train with one bag state's windows drawn W times an epoch
 """
 
 import sys
@@ -37,7 +38,17 @@ CORE = (
     "demo",
     "exercises",
 )
-RESEARCH = ("blend", "dart", "noise", "smoothing", "burn-in", "feedback", "cosine-lr", "warmup-lr")
+RESEARCH = (
+    "blend",
+    "dart",
+    "noise",
+    "smoothing",
+    "burn-in",
+    "feedback",
+    "cosine-lr",
+    "warmup-lr",
+    "state-weight",
+)
 
 
 def main(argv=None) -> int:
@@ -85,6 +96,8 @@ def main(argv=None) -> int:
         from zipdpl.research.cosine_lr import main as run
     elif command == "warmup-lr":
         from zipdpl.research.warmup_lr import main as run
+    elif command == "state-weight":
+        from zipdpl.research.state_weight import main as run
     else:
         print(
             f"zipdpl: unknown command {command!r}; expected one of: {', '.join(CORE)}; "

@@ -31,6 +31,12 @@ errors of its predicted image (grey levels), tactility (N) and attention points 
 copying the present observation and (image, tactility) the trial's mean (zipdpl/predictions.py),
 over every tick of the trials (``skip`` is for the commands only).
 
+``--hold-frame`` asks what the commands take from the wrist camera: the policy sees the trial's
+first frame at every tick (the joints and tactility as they come; the expert acts on the real
+scene, so the references are the same). A model whose pace and errors do not change steers by
+its joints and touch alone. (The predictions are then still compared with the real next
+observations.)
+
 The seeds default to the selection seeds (2000-...), never the demos' (0-35) nor the evaluation's
 (1000-1029). ``fit`` returns a dict: per state and "all", for "model", "stand_still" and
 "constant_velocity", the per-joint lists and their means, the model's ``pace``, and under
@@ -54,11 +60,13 @@ PREDICTORS = ("model", "stand_still", "constant_velocity")
 PACE_TICKS = 20  # one second at 20 Hz: the part of a trial over which ``pace`` sums the steps
 
 
-def trial_errors(env, policy, seed: int, bag_state: str) -> dict:
+def trial_errors(env, policy, seed: int, bag_state: str, hold_frame: bool = False) -> dict:
     """One expert trial, the policy teacher-forced on it: {predictor: (T, 7) signed errors in rad},
     one row per tick (the proposal for that tick minus the expert's command), and under
     "prediction" the one-tick-ahead errors of the model's predicted image, tactility and attention
-    points beside their baselines (``zipdpl.predictions.prediction_errors`` over the trial)."""
+    points beside their baselines (``zipdpl.predictions.prediction_errors`` over the trial).
+    ``hold_frame``: the policy sees the trial's first wrist frame at every tick (module
+    docstring)."""
     import torch
 
     from zipdpl.sim.expert import ScriptedExpert
@@ -66,7 +74,8 @@ def trial_errors(env, policy, seed: int, bag_state: str) -> dict:
 
     proposals, previous = [], []  # what each predictor proposed before the next command
     errors = {k: [] for k in PREDICTORS}
-    seen = {"image": [], "tactile": [], "outputs": []}  # per tick: the model's inputs, outputs
+    seen = {"image": [], "tactile": [], "outputs": []}  # per tick: the observations, outputs
+    first = []  # with hold_frame: the trial's first frame, which the policy sees throughout
     b, use_tactile = policy.bounds, policy.model.cfg.use_tactile
     policy.reset()
 
@@ -78,6 +87,10 @@ def trial_errors(env, policy, seed: int, bag_state: str) -> dict:
         seen["image"].append(b.scale_image(obs["image"]))  # (3, H, W), every tick's frame
         if use_tactile:  # the reading itself (not clipped to the scaling's range)
             seen["tactile"].append(b.scale_tactile(obs["tactile"]))  # (6, 4, 4)
+        if hold_frame:
+            if not first:
+                first.append(np.array(obs["image"]))  # a copy: the renderer may reuse its buffer
+            obs = {**obs, "image": first[0]}
         model = np.asarray(policy.act(obs)[:7], np.float64)
         seen["outputs"].append(policy.output)  # the last frame's too: its attention points
         if info["done"]:
@@ -142,10 +155,12 @@ def fit(
     trials: int = DEFAULT_TRIALS,
     states=BAG_STATES,
     skip: int | None = None,
+    hold_frame: bool = False,
 ) -> dict:
     """The teacher-forced command error of ``checkpoint`` (a path or a loaded checkpoint) on
     ``trials`` expert trials per state from ``seed`` (module docstring). ``skip``: ticks left out
-    at the start (default: the policy's warm-up)."""
+    at the start (default: the policy's warm-up); ``hold_frame``: the policy sees each trial's
+    first frame throughout."""
     import torch
 
     from zipdpl.checkpoint import as_checkpoint, checkpoint_name
@@ -169,7 +184,9 @@ def fit(
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # as the evaluation's workers run
     try:
-        by_state = {st: [trial_errors(env, policy, s, st) for s in seeds] for st in states}
+        by_state = {
+            st: [trial_errors(env, policy, s, st, hold_frame) for s in seeds] for st in states
+        }
     finally:
         torch.set_num_threads(threads)
         env.close()
@@ -183,6 +200,7 @@ def fit(
         "epoch": ckpt["epoch"],
         "seeds": [seeds[0], seeds[-1]],
         "skip": skip,
+        "hold_frame": hold_frame,
         "states": res,
     }
 
@@ -193,7 +211,8 @@ def format_fit(res: dict) -> str:
     lines = [
         f"Teacher-forced command error of {res['checkpoint']} (epoch {res['epoch']}) on the "
         f"expert's trials, seeds {res['seeds'][0]}-{res['seeds'][1]} per state, from tick "
-        f"{res['skip']} on; mrad",
+        f"{res['skip']} on; mrad"
+        + ("; the policy saw each trial's first frame throughout" if res.get("hold_frame") else ""),
         "",
         "| state | predictor | "
         + " | ".join(f"j{j}" for j in range(1, 8))
@@ -234,6 +253,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--trials", type=int, default=DEFAULT_TRIALS, help="trials per bag state")
     p.add_argument("--states", default=",".join(BAG_STATES), help="e.g. i,iii (default all)")
     p.add_argument("--skip", type=int, default=None, help="ticks left out (default: the warm-up)")
+    p.add_argument(
+        "--hold-frame",
+        action="store_true",
+        help="the policy sees each trial's first wrist frame throughout: what the commands take "
+        "from the camera",
+    )
     p.add_argument("--json", default=None, help="write the figures here (JSON)")
     a = p.parse_args(argv)
     states = a.states.split(",")
@@ -245,7 +270,14 @@ def main(argv: list[str] | None = None) -> int:
             from zipdpl.atomic import check_writable
 
             check_writable("--json", a.json)
-        res = fit(a.checkpoint, seed=a.seed, trials=a.trials, states=states, skip=a.skip)
+        res = fit(
+            a.checkpoint,
+            seed=a.seed,
+            trials=a.trials,
+            states=states,
+            skip=a.skip,
+            hold_frame=a.hold_frame,
+        )
     except (ValueError, FileNotFoundError) as e:
         p.error(str(e))
     print(format_fit(res))

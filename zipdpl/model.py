@@ -56,6 +56,13 @@ class ModelConfig:
     """Size of the LSTM's state (the recurrent block)."""
     conv_channels: tuple = (8, 16)
     """Channels of the image CNN's two stride-2 convolutions (64 -> 32 -> 16); docs/model.md."""
+    encoder_padding: str = "zeros"
+    """How the image CNN's three convolutions (the two above and the maps') pad the frame's
+    border: "zeros" (PyTorch's default) or "replicate" (not in the paper: the border repeats the
+    edge's pixels). With zeros a map can find the border itself, and the trained D's attention
+    maps do: of its eight points, two peak on the map's border in every frame of a (iii) trial
+    and hardly move (docs/research-log.md, "What the commands read in (iii)"). Measured with
+    replicate, not adopted (docs/research-log.md, "Replicated padding in the image CNN")."""
     temperature: float = 0.05
     """Soft argmax temperature: smaller is closer to a hard argmax."""
     heatmap_width: float = 0.05
@@ -149,6 +156,10 @@ class ModelConfig:
             check_positive_int("conv_channels", c)
         for name in ("temperature", "heatmap_width", "sigma"):
             check_positive_float(name, getattr(self, name))
+        if self.encoder_padding not in ("zeros", "replicate"):
+            raise ValueError(
+                f"encoder_padding: expected 'zeros' or 'replicate', got {self.encoder_padding!r}"
+            )
         if self.tactile_encoder not in ("cnn", "fc"):
             raise ValueError(
                 f"tactile_encoder: expected 'cnn' or 'fc', got {self.tactile_encoder!r}"
@@ -305,12 +316,13 @@ class DeepPredictiveModel(nn.Module):
         self.feature_size = cfg.image_size // 4  # 64 -> 16 after two stride-2 convolutions
 
         # --- image feature extraction + attention point extraction (paper: CNN + soft argmax) ---
-        conv1 = nn.Conv2d(3, c1, 4, stride=2, padding=1)  # (N, c1, 32, 32)
-        conv2 = nn.Conv2d(c1, c2, 4, stride=2, padding=1)  # (N, c2, 16, 16)
+        pad = cfg.encoder_padding
+        conv1 = nn.Conv2d(3, c1, 4, stride=2, padding=1, padding_mode=pad)  # (N, c1, 32, 32)
+        conv2 = nn.Conv2d(c1, c2, 4, stride=2, padding=1, padding_mode=pad)  # (N, c2, 16, 16)
         self.trunk = nn.Sequential(conv1, nn.ReLU(inplace=True), conv2, nn.ReLU(inplace=True))
         # One convolution gives both the K attention maps (for soft argmax) and the K image
         # feature maps (weighted by heatmaps for the image prediction): (N, 2K, 16, 16).
-        self.maps = nn.Conv2d(c2, 2 * k, 3, padding=1)
+        self.maps = nn.Conv2d(c2, 2 * k, 3, padding=1, padding_mode=pad)
         self.soft_argmax = SpatialSoftArgmax(
             cfg.temperature,
             image_size=(cfg.image_size, cfg.image_size),

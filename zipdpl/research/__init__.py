@@ -25,5 +25,7 @@ command, so that every logged run can be made again.
 - ``cosine_lr``: Adam's learning rate falling on a cosine over the run
   (``python -m zipdpl cosine-lr``, with ``train``'s flags);
 - ``warmup_lr``: Adam's learning rate rising linearly over the first epochs
-  (``python -m zipdpl warmup-lr --warmup-epochs W``, with ``train``'s flags).
+  (``python -m zipdpl warmup-lr --warmup-epochs W``, with ``train``'s flags);
+- ``state_weight``: one bag state's windows drawn W times an epoch, a heavier weight on its demos
+  (``python -m zipdpl state-weight --weight iii=2``, with ``train``'s flags).
 """
