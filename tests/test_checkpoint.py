@@ -132,6 +132,7 @@ def test_checkpoint_names_its_model(demos, tmp_path):
         "tactile_step_detached": False,
         "points_output": "points",
         "points_step_range": 1.0,
+        "encoder_padding": "zeros",
     }
     recipe = load_checkpoint(tiny_checkpoint(demos, tmp_path / "r", epochs=1))
     assert recipe["config"]["joint_output"] == "step" and checkpoint_name(recipe) == "D" + "".join(
@@ -153,6 +154,7 @@ def test_checkpoint_names_its_model(demos, tmp_path):
         False,
     )
     assert not cfg.decoder_features and cfg.points_output == "points"
+    assert cfg.encoder_padding == "zeros"
     assert checkpoint_name(old) == "D" + "".join(
         f"+{k}={v}" for k, v in sorted({**TINY, **PAPER_TACTILE}.items())
     )

@@ -72,11 +72,13 @@ ABSENT_CONFIG = {
     "tactile_step_detached": False,
     "points_output": "points",
     "points_step_range": 1.0,
+    "encoder_padding": "zeros",
 }
 """ModelConfig fields added after checkpoints were saved, and what a checkpoint without one did
 (before ``joint_output`` there was only the paper's angle output; before ``tactile_output``, the
 reading itself, where ``tactile_step_range`` is not read; before ``decoder_features``, the
-weighted maps alone, and nothing to detach; before ``points_output``, the points themselves)."""
+weighted maps alone, and nothing to detach; before ``points_output``, the points themselves;
+before ``encoder_padding``, zero padding)."""
 
 
 def config_from_dict(d: dict) -> ModelConfig:
@@ -278,7 +280,8 @@ def release_checkpoint(src, dst, weights: str = "kept") -> Path:
         ckpt["model"] = ckpt["weights_in_training"]
     elif weights == "last" and "optimizer" not in ckpt:
         saved = ckpt.get("train_config", {})
-        averaged = averaged_epochs(saved.get("average_epochs", 0), saved.get("epochs", 0))
+        absent = ABSENT_MEANS["average_epochs"]  # a run saved before the average: none
+        averaged = averaged_epochs(saved.get("average_epochs", absent), saved.get("epochs", 0))
         if averaged:  # a released average: the last weights are gone
             raise ValueError(
                 f"{src}: its model is the average of {averaged} epochs and it holds no "
