@@ -585,6 +585,9 @@ def test_joint_output_is_checked():
         ModelConfig(points_step_range=0.0)
     with pytest.raises(ValueError, match="encoder_padding: expected 'zeros' or 'replicate'"):
         ModelConfig(encoder_padding="reflect")
+    for bad in (3, 5, -1, 2.0):
+        with pytest.raises(ValueError, match="map_grid"):
+            ModelConfig(map_grid=bad)
 
 
 def test_replicate_padding_hides_the_border():
@@ -608,6 +611,52 @@ def test_replicate_padding_hides_the_border():
     k = rep.cfg.num_points
     points = rep.soft_argmax(flat[:, :k])  # (1, K, 2): a uniform map's mean, the centre
     assert torch.allclose(points, torch.full_like(points, 0.5), atol=1e-5)
+
+
+def test_map_grid_gives_the_lstm_each_maps_weight_per_cell():
+    """map_grid=G (not in the paper): beside the points the LSTM takes each attention map's
+    softmax weight summed over G x G cells of 16/G x 16/G, here by numpy from the maps' raw
+    values. The paper's modules start from the same weights under one seed, and the grid's input
+    columns of the LSTM are new draws after them; the sequence form and the step form agree."""
+    torch.manual_seed(0)
+    paper = DeepPredictiveModel(small("D"))
+    torch.manual_seed(0)
+    model = DeepPredictiveModel(small("D", map_grid=4)).eval()
+    n_paper = paper.lstm.input_size
+    k = model.cfg.num_points
+    assert model.lstm.input_size == n_paper + k * 16
+    for (name, a), (name_b, b) in zip(
+        paper.state_dict().items(), model.state_dict().items(), strict=True
+    ):
+        assert name == name_b
+        if name == "lstm.weight_ih_l0":
+            assert torch.equal(b[:, :n_paper], a)
+            extra = b[:, n_paper:]
+            assert extra.abs().max() <= 1 / model.cfg.hidden**0.5 and extra.std() > 0.02
+        else:
+            assert torch.equal(a, b), name
+    image, tactile, joints = inputs(model.cfg)
+    with torch.no_grad():
+        x, points, _ = model.encode(image, tactile, joints)
+        raw = model._image_maps(image.reshape(B * T, 3, 64, 64))[:, :k].double().numpy()
+    w = np.exp((raw - raw.max((2, 3), keepdims=True)) / model.cfg.temperature)
+    w /= w.sum((2, 3), keepdims=True)  # (N, K, 16, 16), each map sums to 1
+    want = np.zeros((B * T, k, 4, 4))
+    for r in range(4):
+        for c in range(4):
+            want[:, :, r, c] = w[:, :, 4 * r : 4 * r + 4, 4 * c : 4 * c + 4].sum((2, 3))
+    got = x[..., n_paper:].reshape(B * T, k, 4, 4).double().numpy()
+    np.testing.assert_allclose(got, want, atol=1e-5)
+    np.testing.assert_allclose(got.sum((2, 3)), 1.0, atol=1e-5)
+    assert torch.equal(x[..., : 2 * k], points.reshape(B, T, 2 * k))
+    with torch.no_grad():
+        full = model(image, tactile, joints)
+        state, steps = None, []
+        for t in range(T):
+            out = model.step(image[:, t], tactile[:, t], joints[:, t], state)
+            state = out.state
+            steps.append(out.joints)
+    torch.testing.assert_close(torch.stack(steps, 1), full.joints, atol=1e-5, rtol=0)
 
 
 @pytest.mark.parametrize("variant", "AD")

@@ -23,6 +23,7 @@ research (measured, not adopted: docs/research-log.md; code in zipdpl/research/)
   cosine-lr      train with a cosine learning rate
   warmup-lr      train with a learning-rate warm-up over the first epochs
   state-weight   train with one bag state's windows drawn W times an epoch
+  probe          what a model's points, maps and state carry about the path's bend (linear probes)
 """
 
 import sys
@@ -48,6 +49,7 @@ RESEARCH = (
     "cosine-lr",
     "warmup-lr",
     "state-weight",
+    "probe",
 )
 
 
@@ -98,6 +100,8 @@ def main(argv=None) -> int:
         from zipdpl.research.warmup_lr import main as run
     elif command == "state-weight":
         from zipdpl.research.state_weight import main as run
+    elif command == "probe":
+        from zipdpl.research.probe import main as run
     else:
         print(
             f"zipdpl: unknown command {command!r}; expected one of: {', '.join(CORE)}; "

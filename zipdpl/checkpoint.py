@@ -73,6 +73,7 @@ ABSENT_CONFIG = {
     "points_output": "points",
     "points_step_range": 1.0,
     "encoder_padding": "zeros",
+    "map_grid": 0,
 }
 """ModelConfig fields added after checkpoints were saved, and what a checkpoint without one did
 (before ``joint_output`` there was only the paper's angle output; before ``tactile_output``, the

@@ -63,6 +63,15 @@ class ModelConfig:
     maps do: of its eight points, two peak on the map's border in every frame of a (iii) trial
     and hardly move (docs/research-log.md, "What the commands read in (iii)"). Measured with
     replicate, not adopted (docs/research-log.md, "Replicated padding in the image CNN")."""
+    map_grid: int = 0
+    """Not in the paper (0: off, the paper): the LSTM also takes each attention map's softmax
+    weights summed over a map_grid x map_grid grid of cells (K x map_grid^2 values beside the K
+    points; 16 must be a multiple of it). A point is the map's centre of mass only, and the shape
+    of what the map finds (the teeth's line, how it bends ahead) is lost in it: on unseen trials
+    a linear probe reads the bend of the path over the next 4 cm from the shipped D's eight
+    points at R^2 0.02, from the same maps' weights summed over a 4 x 4 grid at 0.42
+    (``python -m zipdpl probe``). Measured in docs/research-log.md, "The attention maps on a grid
+    beside the points"."""
     temperature: float = 0.05
     """Soft argmax temperature: smaller is closer to a hard argmax."""
     heatmap_width: float = 0.05
@@ -154,6 +163,13 @@ class ModelConfig:
             raise ValueError(f"conv_channels: expected two ints, got {self.conv_channels!r}")
         for c in self.conv_channels:
             check_positive_int("conv_channels", c)
+        check_int("map_grid", self.map_grid, 0)
+        if self.map_grid and (self.image_size // 4) % self.map_grid:
+            raise ValueError(
+                f"map_grid: the attention maps are {self.image_size // 4} x "
+                f"{self.image_size // 4} cells; expected 0 or a divisor of {self.image_size // 4}, "
+                f"got {self.map_grid!r}"
+            )
         for name in ("temperature", "heatmap_width", "sigma"):
             check_positive_float(name, getattr(self, name))
         if self.encoder_padding not in ("zeros", "replicate"):
@@ -389,6 +405,18 @@ class DeepPredictiveModel(nn.Module):
             as_is = nn.ConvTranspose2d(k, first.out_channels, 4, stride=2, padding=1, bias=False)
             with torch.no_grad():
                 first.weight[k:] = as_is.weight  # (K, c2, 4, 4)
+        if cfg.map_grid:  # the LSTM's input columns for the grid, after the paper's columns
+            paper, extra = self.lstm, k * cfg.map_grid**2
+            with torch.random.fork_rng():  # its own draws are all overwritten below
+                lstm = nn.LSTM(paper.input_size + extra, cfg.hidden, batch_first=True)
+            bound = 1.0 / cfg.hidden**0.5  # torch's own initialisation of an LSTM's weights
+            with torch.no_grad():
+                for name, w in paper.named_parameters():
+                    if name != "weight_ih_l0":
+                        getattr(lstm, name).copy_(w)
+                lstm.weight_ih_l0[:, : paper.input_size] = paper.weight_ih_l0
+                lstm.weight_ih_l0[:, paper.input_size :].uniform_(-bound, bound)
+            self.lstm = lstm
 
     # ------------------------------------------------------------------------------------------
     def attention_maps(self, image: torch.Tensor) -> torch.Tensor:
@@ -445,8 +473,8 @@ class DeepPredictiveModel(nn.Module):
     # a study can step the LSTM between them itself (zipdpl/research/feedback.py).
     def encode(self, image, tactile, joints):
         """Inputs at t, image (B, T, 3, H, W), tactile (B, T, 6, 4, 4) or None, joints (B, T, M)
-        -> the LSTM's input x (B, T, 2K + M [+ D_p]), the attention points (N, K, 2) and the
-        image feature maps (N, K, 16, 16), N = B*T."""
+        -> the LSTM's input x (B, T, 2K + M [+ D_p] [+ K G^2]), the attention points (N, K, 2)
+        and the image feature maps (N, K, 16, 16), N = B*T."""
         cfg, k = self.cfg, self.cfg.num_points
         b, t = joints.shape[:2]
         n, s = b * t, cfg.image_size
@@ -461,7 +489,12 @@ class DeepPredictiveModel(nn.Module):
         if cfg.use_tactile:
             tac = self.tactile_encoder(tactile.reshape(n, CHANNELS, ROWS, COLS))  # (N, D_p)
             lstm_in.append(tac.reshape(b, t, -1))  # (B, T, D_p)
-        x = torch.cat(lstm_in, dim=-1)  # (B, T, 2K + M [+ D_p])
+        if cfg.map_grid:  # not in the paper: the maps' weight on a G x G grid, G = map_grid
+            cell = self.feature_size // cfg.map_grid
+            w = self.soft_argmax.weights(attention_maps)  # (N, K, 16, 16), each sums to 1
+            grid = w.reshape(n, k, cfg.map_grid, cell, cfg.map_grid, cell).sum((3, 5))
+            lstm_in.append(grid.reshape(b, t, k * cfg.map_grid**2))  # (B, T, K G^2)
+        x = torch.cat(lstm_in, dim=-1)  # (B, T, 2K + M [+ D_p] [+ K G^2])
         return x, points, features
 
     def decode(self, h, state, points, features, joints, tactile=None) -> ModelOutput:
