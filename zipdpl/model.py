@@ -70,8 +70,9 @@ class ModelConfig:
     of what the map finds (the teeth's line, how it bends ahead) is lost in it: on unseen trials
     a linear probe reads the bend of the path over the next 4 cm from the shipped D's eight
     points at R^2 0.02, from the same maps' weights summed over a 4 x 4 grid at 0.42
-    (``python -m zipdpl probe``). Measured in docs/research-log.md, "The attention maps on a grid
-    beside the points"."""
+    (``python -m zipdpl probe``). Measured, not adopted: with map_grid=2 the commands read the
+    frames and (iii) opens 145 of 150 selection trials on five seeds (the recipe 136), but (ii)
+    128 (147) (docs/research-log.md, "The attention maps on a grid beside the points")."""
     temperature: float = 0.05
     """Soft argmax temperature: smaller is closer to a hard argmax."""
     heatmap_width: float = 0.05
