@@ -66,11 +66,11 @@ class ModelConfig:
     map_grid: int = 0
     """Not in the paper (0: off, the paper): the LSTM also takes each attention map's softmax
     weights summed over a map_grid x map_grid grid of cells (K x map_grid^2 values beside the K
-    points; 16 must be a multiple of it). A point is the map's centre of mass only, and the shape
-    of what the map finds (the teeth's line, how it bends ahead) is lost in it: on unseen trials
-    a linear probe reads the bend of the path over the next 4 cm from the shipped D's eight
-    points at R^2 0.02, from the same maps' weights summed over a 4 x 4 grid at 0.42
-    (``python -m zipdpl probe``). Measured, not adopted: with map_grid=2 the commands read the
+    points; map_grid must divide the maps' 16 cells a side). A point is the map's centre of
+    mass only, and the shape of what the map finds (the teeth's line, how it bends ahead) is lost
+    in it: on unseen trials a linear probe reads the bend of the path over the next 4 cm from the
+    shipped D's eight points at R^2 0.02, from the same maps' weights summed over a 4 x 4 grid at
+    0.42 (``python -m zipdpl probe``). Measured, not adopted: with map_grid=2 the commands read the
     frames and (iii) opens 145 of 150 selection trials on five seeds (the recipe 136), but (ii)
     128 (147) (docs/research-log.md, "The attention maps on a grid beside the points")."""
     temperature: float = 0.05
