@@ -5,7 +5,7 @@ import pytest
 import torch
 from torch import nn
 
-from zipdpl.attention import SpatialSoftArgmax, heatmap, receptive_field_centres
+from zipdpl.attention import SpatialSoftArgmax, grid_sums, heatmap, receptive_field_centres
 
 
 def test_one_hot_map_gives_pixel_centre():
@@ -92,3 +92,19 @@ def test_soft_argmax_inverts_heatmap():
     hm = heatmap(pts, 32, width=0.05)
     back = SpatialSoftArgmax(temperature=1.0)(torch.log(hm))
     np.testing.assert_allclose(back.numpy(), pts.numpy(), atol=1e-6)
+
+
+def test_grid_sums_are_the_blocks_of_each_map():
+    """Each map's weight summed over grid x grid blocks, against a loop by numpy; a grid that
+    does not divide the maps is refused."""
+    torch.manual_seed(0)
+    sa = SpatialSoftArgmax(temperature=0.3)
+    weights = sa.weights(torch.randn(2, 3, 16, 16))
+    got = grid_sums(weights, 4).numpy()  # (2, 3, 4, 4)
+    w = weights.numpy()
+    for r in range(4):
+        for c in range(4):
+            want = w[:, :, 4 * r : 4 * r + 4, 4 * c : 4 * c + 4].sum((2, 3))
+            np.testing.assert_allclose(got[:, :, r, c], want, rtol=1e-6)
+    with pytest.raises(ValueError, match="grid: expected a divisor of the maps' 16 x 16 cells"):
+        grid_sums(weights, 3)

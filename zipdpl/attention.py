@@ -120,6 +120,16 @@ class SpatialSoftArgmax(nn.Module):
         return torch.stack([x, y], dim=-1)  # (B, K, 2)
 
 
+def grid_sums(weights: torch.Tensor, grid: int) -> torch.Tensor:
+    """Softmax weights (B, K, H, W) -> each map's weight summed over grid x grid cells of
+    (H / grid) x (W / grid) positions, (B, K, grid, grid); ``grid`` must divide H and W. Not in
+    the paper: what ``ModelConfig.map_grid`` gives the LSTM beside the points."""
+    b, k, h, w = weights.shape
+    if h % grid or w % grid:
+        raise ValueError(f"grid: expected a divisor of the maps' {h} x {w} cells, got {grid}")
+    return weights.reshape(b, k, grid, h // grid, grid, w // grid).sum((3, 5))
+
+
 def heatmap(points: torch.Tensor, size, width: float) -> torch.Tensor:
     """Attention points (B, K, 2) -> heatmaps (B, K, H, W) that peak (value 1) at the points.
 

@@ -29,7 +29,7 @@ from dataclasses import dataclass, fields, replace
 import torch
 from torch import nn
 
-from zipdpl.attention import SpatialSoftArgmax, heatmap
+from zipdpl.attention import SpatialSoftArgmax, grid_sums, heatmap
 from zipdpl.checks import check_int, check_positive_float, check_positive_int, check_tensor
 from zipdpl.smt import SoftmaxTransform
 from zipdpl.tactile import CHANNELS, COLS, ROWS, make_tactile_decoder, make_tactile_encoder
@@ -491,9 +491,10 @@ class DeepPredictiveModel(nn.Module):
             tac = self.tactile_encoder(tactile.reshape(n, CHANNELS, ROWS, COLS))  # (N, D_p)
             lstm_in.append(tac.reshape(b, t, -1))  # (B, T, D_p)
         if cfg.map_grid:  # not in the paper: the maps' weight on a G x G grid, G = map_grid
-            cell = self.feature_size // cfg.map_grid
+            # the softmax once more: the module's own call above stays whole (the paper's block;
+            # notebook 05 hooks it), and the setting is off in the recipe
             w = self.soft_argmax.weights(attention_maps)  # (N, K, 16, 16), each sums to 1
-            grid = w.reshape(n, k, cfg.map_grid, cell, cfg.map_grid, cell).sum((3, 5))
+            grid = grid_sums(w, cfg.map_grid)  # (N, K, G, G)
             lstm_in.append(grid.reshape(b, t, k * cfg.map_grid**2))  # (B, T, K G^2)
         x = torch.cat(lstm_in, dim=-1)  # (B, T, 2K + M [+ D_p] [+ K G^2])
         return x, points, features

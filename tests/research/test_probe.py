@@ -130,7 +130,7 @@ def test_the_command_prints_and_writes_the_probes(ckpt, tmp_path, capsys):
         (["--seed", "1"], "overlap the fitting seeds"),
         (["--grid", "5"], "grid: the attention maps are 16 x 16 cells"),
         (["--fit-trials", "2"], "fit_trials"),
-        (["--states", "iv"], "--states: expected bag states"),
+        (["--states", "iv"], "unknown bag_state 'iv'"),
     ):
         with pytest.raises(SystemExit):
             main(["probe", "--checkpoint", str(ckpt), *bad])

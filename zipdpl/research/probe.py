@@ -10,8 +10,8 @@ scripted expert runs trials and the policy is teacher-forced on them (as ``pytho
 At every tick the probe records, from the policy's model:
 
 - ``points``: the K attention points (2K values), all the LSTM takes from the camera in the paper;
-- ``grid``: each attention map's softmax weight summed over a G x G grid of cells (K G^2 values;
-  ``ModelConfig.map_grid`` gives these to the LSTM);
+- ``grid``: each attention map's softmax weight summed over a G x G grid of cells (K G^2 values,
+  ``zipdpl.attention.grid_sums``: what ``ModelConfig.map_grid`` gives the LSTM);
 - ``hidden``: the LSTM's state h_t;
 - ``pixels``: the frame itself, averaged over 4 x 4 pixel blocks (16 x 16 x 3 values), the
   yardstick of what the camera shows;
@@ -35,7 +35,7 @@ import sys
 import numpy as np
 
 from zipdpl.checks import check_int, check_positive_float
-from zipdpl.sim.bag_states import BAG_STATES
+from zipdpl.sim.bag_states import BAG_STATES, check_bag_state
 
 AHEAD = 0.04  # m: the probe's look-ahead along the teeth (about a second of the pull)
 LAMBDAS = (0.1, 1.0, 10.0, 100.0, 1e3, 1e4)  # ridge penalties tried (standardised inputs)
@@ -57,19 +57,12 @@ def bend_ahead(env, ahead: float = AHEAD) -> float:
     return float((turn + np.pi) % (2 * np.pi) - np.pi)
 
 
-def grid_weights(weights, grid: int):
-    """Softmax weights (N, K, H, W) -> each map's weight summed over grid x grid cells
-    (N, K * grid^2), the same sums as ``DeepPredictiveModel.encode`` gives the LSTM."""
-    n, k, h, w = weights.shape
-    cells = weights.reshape(n, k, grid, h // grid, grid, w // grid).sum((3, 5))
-    return cells.reshape(n, k * grid * grid)
-
-
 def trial_features(env, policy, seed: int, bag_state: str, grid: int, ahead: float) -> dict:
     """One expert trial, the policy teacher-forced on it: {feature: (T, n) float64} and
     "bend": (T,) rad, one row per tick after the reset."""
     import torch
 
+    from zipdpl.attention import grid_sums
     from zipdpl.sim.expert import ScriptedExpert
     from zipdpl.sim.rollout import run_episode
 
@@ -82,7 +75,7 @@ def trial_features(env, policy, seed: int, bag_state: str, grid: int, ahead: flo
         rows["points"].append(out.points[0].reshape(-1).numpy())  # (2K,)
         with torch.no_grad():  # the same frame as the policy scaled it
             w = policy.model.attention_maps(policy.bounds.scale_image(obs["image"])[None])
-        rows["grid"].append(grid_weights(w, grid)[0].numpy())  # (K G^2,)
+        rows["grid"].append(grid_sums(w, grid)[0].reshape(-1).numpy())  # (K G^2,)
         rows["hidden"].append(out.state[0].reshape(-1).numpy())  # (hidden,)
         im = np.asarray(obs["image"], np.float64) / 255.0  # (64, 64, 3)
         s = im.shape[0] // BLOCK
@@ -168,6 +161,7 @@ def probe(
     check_int("fit_trials", fit_trials, FOLDS)
     check_int("grid", grid, 1)
     check_positive_float("ahead", ahead)
+    states = [check_bag_state(st) for st in states]
     test = set(range(seed, seed + trials))
     if test & set(range(fit_seed, fit_seed + fit_trials)):
         raise ValueError(
@@ -234,17 +228,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--states", default=",".join(BAG_STATES), help="e.g. iii (default all)")
     p.add_argument("--json", default=None, help="write the figures here (JSON)")
     a = p.parse_args(argv)
-    states = a.states.split(",")
-    bad = [s for s in states if s not in BAG_STATES]
-    if bad:
-        p.error(f"--states: expected bag states among {BAG_STATES}, got {bad[0]!r}")
     try:
         if a.json:
             from zipdpl.atomic import check_writable
 
             check_writable("--json", a.json)
         res = probe(
-            a.checkpoint, a.seed, a.trials, a.fit_seed, a.fit_trials, a.grid, a.ahead, states
+            a.checkpoint,
+            a.seed,
+            a.trials,
+            a.fit_seed,
+            a.fit_trials,
+            a.grid,
+            a.ahead,
+            a.states.split(","),
         )
     except (ValueError, FileNotFoundError) as e:
         p.error(str(e))
