@@ -659,6 +659,23 @@ def test_map_grid_gives_the_lstm_each_maps_weight_per_cell():
     torch.testing.assert_close(torch.stack(steps, 1), full.joints, atol=1e-5, rtol=0)
 
 
+def test_map_grid_reads_the_maps_without_their_gradient():
+    """The grid's values train the LSTM's columns that read them, but no gradient flows back
+    through them into the image CNN: a loss on the grid's inputs alone leaves the CNN's weights
+    without a gradient, where the same loss on the points reaches every one of them."""
+    torch.manual_seed(0)
+    model = DeepPredictiveModel(small("D", map_grid=2))
+    image, tactile, joints = inputs(model.cfg)
+    k, n_paper = model.cfg.num_points, model.lstm.input_size - model.cfg.num_points * 4
+    cnn = [*model.trunk.parameters(), *model.maps.parameters()]  # the image CNN's weights
+    x, _, _ = model.encode(image, tactile, joints)
+    grads = torch.autograd.grad(x[..., n_paper:].square().sum(), cnn, allow_unused=True)
+    assert all(g is None or not g.any() for g in grads)
+    x, _, _ = model.encode(image, tactile, joints)
+    grads = torch.autograd.grad(x[..., : 2 * k].square().sum(), cnn, allow_unused=True)
+    assert all(g is not None and g.abs().sum() > 0 for g in grads)
+
+
 @pytest.mark.parametrize("variant", "AD")
 def test_encode_and_decode_around_the_lstm_are_forward(variant):
     """The public halves a study steps the LSTM between (zipdpl/research/feedback.py):

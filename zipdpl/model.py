@@ -70,9 +70,12 @@ class ModelConfig:
     mass only, and the shape of what the map finds (the teeth's line, how it bends ahead) is lost
     in it: on unseen trials a linear probe reads the bend of the path over the next 4 cm from the
     shipped D's eight points at R^2 0.02, from the same maps' weights summed over a 4 x 4 grid at
-    0.42 (``python -m zipdpl probe``). Measured, not adopted: with map_grid=2 the commands read the
-    frames and (iii) opens 145 of 150 selection trials on five seeds (the recipe 136), but (ii)
-    128 (147) (docs/research-log.md, "The attention maps on a grid beside the points")."""
+    0.42 (``python -m zipdpl probe``). The grid reads the maps without their gradient, so that the
+    maps learn from the paper's terms alone; passing it (the first form measured) cost (ii) 19 of
+    150 selection trials (docs/research-log.md, "The attention maps on a grid beside the points").
+    Measured, the candidate for the recipe: with map_grid=2 five training seeds open 441 of the
+    450 selection trials (the recipe 432; (iii) 141 against 136, (ii) 150 against 147), each seed
+    at least its recipe run (docs/research-log.md, "The grid read without its gradient")."""
     temperature: float = 0.05
     """Soft argmax temperature: smaller is closer to a hard argmax."""
     heatmap_width: float = 0.05
@@ -492,8 +495,9 @@ class DeepPredictiveModel(nn.Module):
             lstm_in.append(tac.reshape(b, t, -1))  # (B, T, D_p)
         if cfg.map_grid:  # not in the paper: the maps' weight on a G x G grid, G = map_grid
             # the softmax once more: the module's own call above stays whole (the paper's block;
-            # notebook 05 hooks it), and the setting is off in the recipe
-            w = self.soft_argmax.weights(attention_maps)  # (N, K, 16, 16), each sums to 1
+            # notebook 05 hooks it), and the setting is off in the recipe. The grid reads the maps
+            # without their gradient: the maps learn from the paper's terms only, as in the paper
+            w = self.soft_argmax.weights(attention_maps.detach())  # (N, K, 16, 16), sums to 1
             grid = grid_sums(w, cfg.map_grid)  # (N, K, G, G)
             lstm_in.append(grid.reshape(b, t, k * cfg.map_grid**2))  # (B, T, K G^2)
         x = torch.cat(lstm_in, dim=-1)  # (B, T, 2K + M [+ D_p] [+ K G^2])
