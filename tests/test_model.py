@@ -666,7 +666,8 @@ def test_map_grid_reads_the_maps_without_their_gradient():
     torch.manual_seed(0)
     model = DeepPredictiveModel(small("D", map_grid=2))
     image, tactile, joints = inputs(model.cfg)
-    k, n_paper = model.cfg.num_points, model.lstm.input_size - model.cfg.num_points * 4
+    k, g = model.cfg.num_points, model.cfg.map_grid
+    n_paper = model.lstm.input_size - k * g**2  # the grid's K G^2 values come last
     cnn = [*model.trunk.parameters(), *model.maps.parameters()]  # the image CNN's weights
     x, _, _ = model.encode(image, tactile, joints)
     grads = torch.autograd.grad(x[..., n_paper:].square().sum(), cnn, allow_unused=True)
