@@ -75,7 +75,8 @@ class ModelConfig:
     150 selection trials (docs/research-log.md, "The attention maps on a grid beside the points").
     Measured, the candidate for the recipe: with map_grid=2 five training seeds open 441 of the
     450 selection trials (the recipe 432; (iii) 141 against 136, (ii) 150 against 147), each seed
-    at least its recipe run (docs/research-log.md, "The grid read without its gradient")."""
+    at least its recipe run; without SMT (models A and C, seed 0) it still costs (ii)
+    (docs/research-log.md, "The grid read without its gradient")."""
     temperature: float = 0.05
     """Soft argmax temperature: smaller is closer to a hard argmax."""
     heatmap_width: float = 0.05
