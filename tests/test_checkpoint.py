@@ -144,8 +144,10 @@ def test_checkpoint_names_its_model(demos, tmp_path):
     assert model_from_checkpoint(recipe)[0].cfg.joint_output == "angle"
     # likewise one saved before tactile_output (and the fields after it) existed: its tactile
     # decoder predicted the reading itself, and its image decoder read the weighted maps alone
-    # (the previous shipped D, 2026-12-15, was such a checkpoint)
-    old = load_checkpoint(tiny_checkpoint(demos, tmp_path / "old", epochs=1, **_paper_tactile()))
+    # (the previous shipped D, 2026-12-15, was such a checkpoint), and its LSTM took no grid
+    paper_tactile = _paper_tactile()
+    paper_tactile["overrides"]["map_grid"] = 0
+    old = load_checkpoint(tiny_checkpoint(demos, tmp_path / "old", epochs=1, **paper_tactile))
     for k in set(ABSENT_CONFIG) - {"joint_output"}:
         del old["config"][k]
     cfg = model_from_checkpoint(old)[0].cfg
@@ -157,5 +159,5 @@ def test_checkpoint_names_its_model(demos, tmp_path):
     assert not cfg.decoder_features and cfg.points_output == "points"
     assert cfg.encoder_padding == "zeros" and cfg.map_grid == 0
     assert checkpoint_name(old) == "D" + "".join(
-        f"+{k}={v}" for k, v in sorted({**TINY, **PAPER_TACTILE}.items())
+        f"+{k}={v}" for k, v in sorted({**TINY, **PAPER_TACTILE, "map_grid": 0}.items())
     )

@@ -82,16 +82,17 @@ def test_one_seed_far_off_undoes_what_pooled_trials_call_certain():
     # a model whose seeds agree, as far below D as E is on average: beyond the spread
     low = _runs("L", [(27, 10, 28), (28, 11, 27), (26, 12, 28)])  # 65, 66, 66 of 90
     assert compare(d, low, "D", "L").verdict == "D > L"
-    # the committed ablation (2026-12-24) has such a pair too: D opened 84, 90, 85 of 90, B 42,
-    # 56, 77 (per state, by hand from the rows); pooled, z of about 10; seed-aware, no verdict
-    d = _runs("D", [(30, 30, 24), (30, 30, 30), (30, 29, 26)])
-    b = _runs("B", [(27, 0, 15), (29, 6, 21), (30, 30, 17)])
-    p, q = 259 / 270, 175 / 270
+    # the committed ablation (2026-12-24, with the grid) has such a pair too: C opened 76, 84, 89
+    # of 90, A 46, 39, 74 (per state, by hand from the rows); pooled, z of about 10; seed-aware,
+    # no verdict
+    c_runs = _runs("C", [(30, 16, 30), (30, 27, 27), (30, 30, 29)])
+    a_runs = _runs("A", [(30, 0, 16), (13, 5, 21), (30, 15, 29)])
+    p, q = 249 / 270, 159 / 270
     assert (p - q) / math.sqrt(p * (1 - p) / 270 + q * (1 - q) / 270) > 9
-    c = compare(d, b, "D", "B")
+    c = compare(c_runs, a_runs, "C", "A")
     assert c.verdict == "no difference beyond the spread" and c.interval[0] < 0 < c.interval[1]
     rows = [json.loads(f.read_text()) for f in sorted(ROWS.glob("*_s*.json"))]
-    assert compare_models(rows, "D", "B") == c
+    assert compare_models(rows, "C", "A") == c
 
 
 def test_identical_models_and_single_seeds():

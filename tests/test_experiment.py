@@ -34,11 +34,11 @@ NAMES = [
     (VARIANTS["B"], "B", ("B", {})),
     (ModelConfig(use_tactile=False, **PAPER_TACTILE), "B", ("B", {})),
     (ModelConfig(num_points=4), "D+num_points=4", ("D", {"num_points": 4})),
-    # the paper's D is five fields from D and three from B, but B has no tactility: D
+    # the paper's D is six fields from D and four from B, but B has no tactility: D
     (
         ModelConfig(**PAPER_FORM),
-        "D+joint_output=angle+num_points=4+tactile_output=reading+tactile_reading_head=False"
-        "+tactile_step_detached=False",
+        "D+joint_output=angle+map_grid=0+num_points=4+tactile_output=reading"
+        "+tactile_reading_head=False+tactile_step_detached=False",
         ("D", PAPER_FORM),
     ),
     (get_variant("A", hidden=50), "A+hidden=50", ("A", {"hidden": 50})),

@@ -68,6 +68,7 @@ def test_variants_are_the_papers_list():
     assert all(v.joint_output == "step" for v in VARIANTS.values())
     assert (d.num_points, d.bins, d.sigma, d.joints, d.image_size) == (8, 1000, 0.1, 8, 64)
     assert all(v.num_points == 8 for v in VARIANTS.values())  # the recipe's (the paper: 4)
+    assert all(v.map_grid == 2 for v in VARIANTS.values())  # the recipe's (the paper: none)
     # the recipe's tactile decoder where there is tactility, the paper's where there is none
     recipe, paper_tactile = ("step", True, True), ("reading", False, False)
     for v, want in zip((a, b, c, d, e), [paper_tactile] * 2 + [recipe] * 3, strict=True):
@@ -77,6 +78,7 @@ def test_variants_are_the_papers_list():
     assert paper.differences() == {
         "joint_output": "angle",
         "num_points": 4,
+        "map_grid": 0,
         "tactile_output": "reading",
         "tactile_reading_head": False,
         "tactile_step_detached": False,
@@ -381,7 +383,9 @@ def test_settings_not_in_the_paper_leave_its_initial_weights(variant, extra):
     decoder as the form's tactile decoder, the decoder's rows for the weighted maps as its first
     layer), so two settings compare seed by seed. The added weights are drawn as a fresh layer's
     (uniform within 1 / sqrt(fan-in)), not copied, and the parameters keep the order that older
-    runs' optimizer states hold."""
+    runs' optimizer states hold. The grid's columns of the LSTM (``map_grid``, the recipe's)
+    are drawn last of all, so they are new draws with a setting drawn before them: the LSTM's
+    other columns start the same."""
     reading = "tactile_reading_head" in EXTRAS[extra]
     base = PAPER_TACTILE if reading else {}  # the form without the setting
     torch.manual_seed(0)
@@ -399,6 +403,9 @@ def test_settings_not_in_the_paper_leave_its_initial_weights(variant, extra):
         w = got[name]
         if name == "image_decoder.0.weight" and extra == "decoder features":
             w = w[:k]  # (K, c2, 4, 4): the weighted maps' rows
+        if name == "lstm.weight_ih_l0":  # the paper's columns, before the grid's K G^2
+            n_paper = want.shape[1] - k * model.cfg.map_grid**2
+            w, want = w[:, :n_paper], want[:, :n_paper]
         assert torch.equal(w, want), name
     if reading:  # the step's decoder: drawn on its own, not the reading's
         step = {n: v for n, v in got.items() if n.startswith("tactile_decoder.")}
@@ -619,7 +626,7 @@ def test_map_grid_gives_the_lstm_each_maps_weight_per_cell():
     values. The paper's modules start from the same weights under one seed, and the grid's input
     columns of the LSTM are new draws after them; the sequence form and the step form agree."""
     torch.manual_seed(0)
-    paper = DeepPredictiveModel(small("D"))
+    paper = DeepPredictiveModel(small("D", map_grid=0))
     torch.manual_seed(0)
     model = DeepPredictiveModel(small("D", map_grid=4)).eval()
     n_paper = paper.lstm.input_size

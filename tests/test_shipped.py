@@ -48,10 +48,12 @@ def test_shipped_checkpoint_loads_as_model_d():
     for k in ("lr_schedule", "burn_in", "feedback"):
         assert ck["train_config"].get(k, ABSENT_MEANS[k]) == ABSENT_MEANS[k], k
     # the model is ModelConfig's default, every field stored: the recipe's D (the step output,
-    # eight points, the change of the reading beside the reading, detached)
+    # eight points, the maps on a 2 x 2 grid, the change of the reading beside the reading,
+    # detached)
     assert set(ModelConfig().__dict__) == set(ck["config"])
     assert config_from_dict(ck["config"]) == ModelConfig()
     assert ck["config"]["num_points"] == 8 and ck["config"]["tactile_step_detached"] is True
+    assert ck["config"]["map_grid"] == 2
     res = json.loads((CK / "D.eval.json").read_text())
     assert res["scene_version"] == res["trained_scene_version"] == ck["scene_version"]
     assert ck["scene_version"] == SCENE_VERSION
@@ -187,14 +189,15 @@ def fastest_committed_trial() -> dict:
 @pytest.mark.parametrize("other", ["A.pt", "D.pt, joint_head.weight x 1.2"])
 def test_another_model_fails_the_comparison(env, other):
     """The tolerances still bite: the committed trial that the shipped D opened fastest (seed
-    1002 (i): 123 ticks, loads 8.04 / 7.38 N), rerun in full with another model, is outside them
+    1010 (i): 120 ticks, loads 7.27 / 6.88 N), rerun in full with another model, is outside them
     (``off_tolerance`` names the fields). Swapped in: the released A (no tactility), measured
-    here at 195 ticks, 8 jammed ticks and loads 14.0 / 10.6 N (ticks, jammed ticks and both loads
-    off); and the shipped D with one weight tensor, the joint head's, scaled by 1.2: 113 ticks,
-    loads 8.38 / 7.70 N (ticks 3.3 times their tolerance off, the loads 4.1 % and 4.3 %). Smaller
-    changes can hide in an easy trial: that tensor x 1.05, the LSTM's input weights x 1.1 and its
-    recurrent weights x 1.2 stayed within the tolerances (measured on 2026-12-24; the D of
-    2026-12-15 left them with its recurrent weights x 1.1)."""
+    here at 139 ticks and loads 9.96 / 8.08 N (ticks and both loads off); and the shipped D with
+    one weight tensor, the joint head's, scaled by 1.2: 107 ticks, loads 7.41 / 7.03 N (ticks 4.3
+    times their tolerance off). On this trial smaller changes were outside them too (measured on
+    2026-12-24 with the D of the grid): that tensor x 1.05 (116 ticks), the LSTM's input weights x
+    1.1 (load_max +4.3 %) and its recurrent weights x 1.1 (load_max +5.0 %); but changes can hide
+    in an easy trial: with the D before the grid, that tensor x 1.05, the input weights x 1.1 and
+    the recurrent weights x 1.2 stayed within them."""
     row = fastest_committed_trial()
     res = json.loads((CK / "D.eval.json").read_text())
     if other == "A.pt":
@@ -304,6 +307,7 @@ def test_reproduction_rows_agree_with_checkpoints_and_docs():
     training seeds, with today's recipe on today's scene; the released A, B, C and E are the first
     seed's runs, D's first row is the shipped D's committed evaluation (the same run), and
     docs/results.md holds the tables built from exactly these rows."""
+    from zipdpl.checkpoint import checkpoint_name
     from zipdpl.experiment import row_from_results
     from zipdpl.reproduce import BEGIN, END, load_rows, tables_markdown
     from zipdpl.train import DEFAULT_EPOCHS
@@ -326,6 +330,9 @@ def test_reproduction_rows_agree_with_checkpoints_and_docs():
         if r["seed"] == first and r["name"] != "D":
             ck = load_checkpoint(CK / f"{r['name']}.pt")
             assert ck["variant"] == r["name"] and ck["epoch"] == r["epochs"]
+            # today's recipe: no field differs from the variant's defaults (a model of an older
+            # recipe is named by what it changes, e.g. "A+map_grid=0")
+            assert checkpoint_name(ck) == r["name"], checkpoint_name(ck)
             assert ck["train_config"]["seed"] == first and "optimizer" not in ck
             assert sorted(ck["demo_seeds"]) == list(range(36))
             assert ck["scene_version"] == SCENE_VERSION

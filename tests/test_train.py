@@ -574,12 +574,15 @@ def test_the_detached_step_trains_the_papers_model_seed_by_seed(demos, tmp_path,
     gives the paper's reading-form model of that seed: its shared layers and the reading's
     decoder end a three-epoch run where the reading form's run of the same seed ends (its own
     tactile decoder in the reading's place), to float32 noise. Without the detach the shared
-    layers go elsewhere. The initial weights (zipdpl/model.py, ``_draw_extras``) make the pair."""
+    layers go elsewhere. The initial weights (zipdpl/model.py, ``_draw_extras``) make the pair.
+    Without the grid (``map_grid=0``, the paper's): the grid's LSTM columns are drawn after every
+    other setting's weights, so with the reading's decoder drawn before them they start elsewhere
+    (test_model.py, ``test_settings_not_in_the_paper_leave_its_initial_weights``)."""
     step = {"tactile_output": "step", "tactile_reading_head": True}
     forms = {
-        "form": PAPER_TACTILE,  # the paper's reading form
-        "detached": {**step, "tactile_step_detached": True},  # the recipe's
-        "joined": {**step, "tactile_step_detached": False},
+        "form": {**PAPER_TACTILE, "map_grid": 0},  # the paper's reading form
+        "detached": {**step, "tactile_step_detached": True, "map_grid": 0},  # the recipe's
+        "joined": {**step, "tactile_step_detached": False, "map_grid": 0},
     }
     runs = {}
     for name, extra in forms.items():

@@ -52,6 +52,7 @@ def test_full_sets_the_papers_setting_and_typed_flags_win(monkeypatch):
     paper = {
         "joint_output": "angle",
         "num_points": 4,
+        "map_grid": 0,
         "tactile_output": "reading",
         "tactile_reading_head": False,
         "tactile_step_detached": False,

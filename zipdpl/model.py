@@ -39,8 +39,9 @@ from zipdpl.tactile import CHANNELS, COLS, ROWS, make_tactile_decoder, make_tact
 class ModelConfig:
     """Sizes and switches of ``DeepPredictiveModel``; defaults are model D as this project trains
     it: the paper's model D with its joints predicted as a step (``joint_output``), eight
-    attention points (``num_points``) and the change of the reading beside the reading
-    (``tactile_output``). The paper's own form is ``ModelConfig(**PAPER_FORM)``, named
+    attention points (``num_points``), the change of the reading beside the reading
+    (``tactile_output``) and the attention maps' weight on a 2 x 2 grid beside the points
+    (``map_grid``). The paper's own form is ``ModelConfig(**PAPER_FORM)``, named
     "D+joint_output=angle+num_points=4+..." (its fields one by one: ``PAPER_FORM``)."""
 
     image_size: int = 64
@@ -63,20 +64,21 @@ class ModelConfig:
     maps do: of its eight points, two peak on the map's border in every frame of a (iii) trial
     and hardly move (docs/research-log.md, "What the commands read in (iii)"). Measured with
     replicate, not adopted (docs/research-log.md, "Replicated padding in the image CNN")."""
-    map_grid: int = 0
-    """Not in the paper (0: off, the paper): the LSTM also takes each attention map's softmax
-    weights summed over a map_grid x map_grid grid of cells (K x map_grid^2 values beside the K
-    points; map_grid must divide the maps' 16 cells a side). A point is the map's centre of
-    mass only, and the shape of what the map finds (the teeth's line, how it bends ahead) is lost
-    in it: on unseen trials a linear probe reads the bend of the path over the next 4 cm from the
-    shipped D's eight points at R^2 0.02, from the same maps' weights summed over a 4 x 4 grid at
-    0.42 (``python -m zipdpl probe``). The grid reads the maps without their gradient, so that the
-    maps learn from the paper's terms alone; passing it (the first form measured) cost (ii) 19 of
-    150 selection trials (docs/research-log.md, "The attention maps on a grid beside the points").
-    Measured, the candidate for the recipe: with map_grid=2 five training seeds open 441 of the
-    450 selection trials (the recipe 432; (iii) 141 against 136, (ii) 150 against 147), each seed
-    at least its recipe run; without SMT (models A and C, seed 0) it still costs (ii)
-    (docs/research-log.md, "The grid read without its gradient")."""
+    map_grid: int = 2
+    """Not in the paper (0: off, the paper's model; the recipe: 2): the LSTM also takes each
+    attention map's softmax weights summed over a map_grid x map_grid grid of cells (K x
+    map_grid^2 values beside the K points; map_grid must divide the maps' 16 cells a side). A
+    point is the map's centre of mass only, and the shape of what the map finds (the teeth's
+    line, how it bends ahead) is lost in it: on unseen trials a linear probe reads the bend of
+    the path over the next 4 cm from the eight points of the D shipped before the grid at R^2
+    0.02, from the same maps' weights summed over a 4 x 4 grid at 0.42 (``python -m zipdpl
+    probe``). The grid reads the maps without their gradient, so that the maps learn from the
+    paper's terms alone; passing it (the first form measured) cost (ii) 19 of 150 selection
+    trials (docs/research-log.md, "The attention maps on a grid beside the points"). With
+    map_grid=2 five training seeds of D open 448 of the 450 evaluation trials (88-90 each;
+    without it 438, 84-90) and 441 of the 450 selection trials (without it 432); without SMT
+    (models A and C) it costs (ii) (docs/research-log.md, "The grid read without its gradient",
+    "The ablation with the grid")."""
     temperature: float = 0.05
     """Soft argmax temperature: smaller is closer to a hard argmax."""
     heatmap_width: float = 0.05
@@ -106,8 +108,8 @@ class ModelConfig:
     measured, it errs by as much and draws a worse image)."""
     points_step_range: float = 1.0
     """With points_output="step": the width of the motion the head can express, in image units:
-    1 covers +-0.5, the largest jumps of a trained model's points between ticks (the shipped D's
-    on nine demos: 0.69 of the image at most, 0.04 at the 99th percentile)."""
+    1 covers +-0.5, the largest jumps of a trained model's points between ticks (an earlier
+    shipped D's on nine demos: 0.69 of the image at most, 0.04 at the 99th percentile)."""
     use_smt: bool = True
     """Predict joints through the softmax transformation (else as values with an MSE loss)."""
     bins: int = 1000
@@ -235,7 +237,7 @@ PAPER_TACTILE = dict(
 )
 """The paper's tactile decoder: the reading at t+1 itself, one decoder (what a model without
 tactility has too, where the three fields mean nothing)."""
-PAPER_FORM = dict(joint_output="angle", num_points=4, **PAPER_TACTILE)
+PAPER_FORM = dict(joint_output="angle", num_points=4, map_grid=0, **PAPER_TACTILE)
 """The fields in which this project's recipe departs from the paper's model (``ModelConfig``)."""
 
 # The paper's Evaluation, models (A)-(E), each with the recipe's fields of ``ModelConfig``'s
@@ -495,8 +497,8 @@ class DeepPredictiveModel(nn.Module):
             tac = self.tactile_encoder(tactile.reshape(n, CHANNELS, ROWS, COLS))  # (N, D_p)
             lstm_in.append(tac.reshape(b, t, -1))  # (B, T, D_p)
         if cfg.map_grid:  # not in the paper: the maps' weight on a G x G grid, G = map_grid
-            # the softmax once more: the module's own call above stays whole (the paper's block;
-            # notebook 05 hooks it), and the setting is off in the recipe. The grid reads the maps
+            # the softmax once more, small beside the convolutions: the module's own call above
+            # stays whole (the paper's block; notebook 05 hooks it). The grid reads the maps
             # without their gradient: the maps learn from the paper's terms only, as in the paper
             w = self.soft_argmax.weights(attention_maps.detach())  # (N, K, 16, 16), sums to 1
             grid = grid_sums(w, cfg.map_grid)  # (N, K, G, G)

@@ -84,7 +84,8 @@ last epoch's weights kept (no average); and of the model, ``FULL_MODEL``. A flag
 wins."""
 FULL_MODEL = dict(PAPER_FORM)
 """What ``--full`` sets of the model: the paper's form (``zipdpl.model.PAPER_FORM``: the joints at
-t+1 as its output, four attention points, the reading as the tactile decoder's output)."""
+t+1 as its output, four attention points, no grid of the maps, the reading as the tactile
+decoder's output)."""
 FAST_EPOCHS = 2  # epochs in the fast mode (ZIPDPL_FAST=1) unless --epochs is typed
 
 
@@ -107,8 +108,8 @@ def parser(prog: str = "python -m zipdpl train", description: str | None = None)
         action="store_true",
         help=f"the paper's setting: {PAPER_EPOCHS} epochs of whole sequences at lr 1e-3, alpha's "
         "ramp over the first 1000, --joint-loss paper, --labels next_joints, no weight average, "
-        "and the paper's model (the angle as the joint output, four points, the reading as the "
-        "tactile output); for a GPU; flags typed beside it win",
+        "and the paper's model (the angle as the joint output, four points, no grid, the reading "
+        "as the tactile output); for a GPU; flags typed beside it win",
     )
     p.add_argument(
         "--set",

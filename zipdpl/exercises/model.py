@@ -6,8 +6,9 @@ and the heatmap-weighted image decoding.
     x = my_lstm_input(points, joints, tactile_features)   # (B, T, 2K + M + D_p)
 
 from the attention points (B, T, K, 2), the joints (B, T, M) and the tactile features (B, T, D_p)
-(or None for a model without tactility), compared with what ``model.encode`` feeds its LSTM, on
-model D and on model B (no tactility). The slips named: the points' coordinates in another order,
+(or None for a model without tactility), compared with the paper's columns of what
+``model.encode`` feeds its LSTM (the recipe's grid, ``ModelConfig.map_grid``, comes after them),
+on model D and on model B (no tactility). The slips named: the points' coordinates in another order,
 the parts in another order, the tactile features left out.
 
 ``check_image_decoding(my_decode_image, model)``: the image prediction block,
@@ -58,6 +59,7 @@ def _check_lstm_input(fn, model):
         k = m.cfg.num_points
         with torch.no_grad():
             want, points, _ = m.encode(image, tactile, joints)  # (B, T, n_in)
+            want = want[..., : want.shape[-1] - k * m.cfg.map_grid**2]  # the paper's columns
             feats = None
             if m.cfg.use_tactile:
                 feats = m.tactile_encoder(tactile.reshape(b * t, 6, 4, 4)).reshape(b, t, -1)
@@ -89,7 +91,8 @@ def _check_lstm_input(fn, model):
 
 def check_lstm_input(fn, model) -> bool:
     """``fn(points, joints, tactile_features) -> x``: points (B, T, K, 2), joints (B, T, M),
-    tactile features (B, T, D_p) or None; x (B, T, 2K + M [+ D_p]), what the LSTM takes."""
+    tactile features (B, T, D_p) or None; x (B, T, 2K + M [+ D_p]), the paper's columns of what
+    the LSTM takes."""
     return run_check(
         "the recurrent block's input [f_t, a_t, tactile features]",
         fn,
