@@ -103,7 +103,8 @@ def test_resume_without_a_checkpoint_starts_a_clean_log(demos, tmp_path):
 
 def test_resume_refuses_other_settings(demos, tmp_path):
     tiny_checkpoint(demos, tmp_path, epochs=1)
-    with pytest.raises(ValueError, match="variant D .* you asked for variant B"):
+    refused = "variant D .* you asked for variant B.*delete that folder"
+    with pytest.raises(ValueError, match=refused):
         train(tiny_config(demos, tmp_path, variant="B", epochs=2), resume=True, progress_bar=False)
     with pytest.raises(ValueError, match="changed settings .*lr"):
         train(tiny_config(demos, tmp_path, epochs=2, lr=0.01), resume=True, progress_bar=False)

@@ -247,8 +247,10 @@ def check_resumable(ckpt: dict, path, record: dict, defaults: dict, data) -> Non
     if saved_cfg != cfg or ckpt["variant"] != record["variant"]:
         raise ValueError(
             f"{path}: the run there is variant {ckpt['variant']} with {saved_cfg.differences()}; "
-            f"you asked for variant {record['variant']} with {cfg.differences()}: use another "
-            "--out or the same settings"
+            f"you asked for variant {record['variant']} with {cfg.differences()} (a run of "
+            "an older recipe's defaults is named by what it changes in today's): use another "
+            "--out (runs= for zipdpl.experiment), delete that folder to train it again, or the "
+            "same settings"
         )
     saved = {**defaults, **ABSENT_MEANS, **ckpt.get("train_config", {})}
     now = {**ABSENT_MEANS, **record["train_config"]}
