@@ -42,7 +42,7 @@ class ModelConfig:
     attention points (``num_points``), the change of the reading beside the reading
     (``tactile_output``) and the attention maps' weight on a 2 x 2 grid beside the points
     (``map_grid``). The paper's own form is ``ModelConfig(**PAPER_FORM)``, named
-    "D+joint_output=angle+num_points=4+..." (its fields one by one: ``PAPER_FORM``)."""
+    "D+joint_output=angle+map_grid=0+num_points=4+..." (its fields one by one: ``PAPER_FORM``)."""
 
     image_size: int = 64
     """H_i = W_i: the camera image is image_size x image_size x 3 (the paper: 64)."""
