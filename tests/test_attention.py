@@ -108,3 +108,21 @@ def test_grid_sums_are_the_blocks_of_each_map():
             np.testing.assert_allclose(got[:, :, r, c], want, rtol=1e-6)
     with pytest.raises(ValueError, match="grid: expected a divisor of the maps' 16 x 16 cells"):
         grid_sums(weights, 3)
+
+
+def test_soft_argmax_returns_its_weights_on_request():
+    """``return_weights=True`` gives the same points and the softmax it took them from (what the
+    model's grid reads, so that the softmax runs once per frame): each map's weights by numpy,
+    summing to 1, and the points their expected positions."""
+    torch.manual_seed(0)
+    sa = SpatialSoftArgmax(temperature=0.3)
+    maps = torch.randn(2, 3, 5, 4)
+    points, w = sa(maps, return_weights=True)
+    assert torch.equal(points, sa(maps))
+    flat = maps.reshape(2, 3, 20).double().numpy() / 0.3
+    want = np.exp(flat - flat.max(-1, keepdims=True))
+    want = (want / want.sum(-1, keepdims=True)).reshape(2, 3, 5, 4)
+    np.testing.assert_allclose(w.double().numpy(), want, atol=1e-6)
+    xs, ys = (np.arange(4) + 0.5) / 4, (np.arange(5) + 0.5) / 5  # the map's own cell centres
+    np.testing.assert_allclose(points[..., 0].numpy(), (want.sum(2) * xs).sum(-1), atol=1e-6)
+    np.testing.assert_allclose(points[..., 1].numpy(), (want.sum(3) * ys).sum(-1), atol=1e-6)

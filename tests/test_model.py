@@ -404,7 +404,7 @@ def test_settings_not_in_the_paper_leave_its_initial_weights(variant, extra):
         if name == "image_decoder.0.weight" and extra == "decoder features":
             w = w[:k]  # (K, c2, 4, 4): the weighted maps' rows
         if name == "lstm.weight_ih_l0":  # the paper's columns, before the grid's K G^2
-            n_paper = want.shape[1] - k * model.cfg.map_grid**2
+            n_paper = want.shape[1] - model.cfg.grid_inputs
             w, want = w[:, :n_paper], want[:, :n_paper]
         assert torch.equal(w, want), name
     if reading:  # the step's decoder: drawn on its own, not the reading's
@@ -673,8 +673,8 @@ def test_map_grid_reads_the_maps_without_their_gradient():
     torch.manual_seed(0)
     model = DeepPredictiveModel(small("D", map_grid=2))
     image, tactile, joints = inputs(model.cfg)
-    k, g = model.cfg.num_points, model.cfg.map_grid
-    n_paper = model.lstm.input_size - k * g**2  # the grid's K G^2 values come last
+    k = model.cfg.num_points
+    n_paper = model.lstm.input_size - model.cfg.grid_inputs  # the grid's K G^2 values come last
     cnn = [*model.trunk.parameters(), *model.maps.parameters()]  # the image CNN's weights
     x, _, _ = model.encode(image, tactile, joints)
     grads = torch.autograd.grad(x[..., n_paper:].square().sum(), cnn, allow_unused=True)

@@ -111,13 +111,16 @@ class SpatialSoftArgmax(nn.Module):
         weights = torch.softmax(features.reshape(b, k, h * w) / self.temperature, dim=-1)
         return weights.reshape(b, k, h, w)  # (B, K, H, W)
 
-    def forward(self, features: torch.Tensor) -> torch.Tensor:
+    def forward(self, features: torch.Tensor, return_weights: bool = False):
+        """The attention points (B, K, 2); with ``return_weights``, (points, the softmax weights
+        (B, K, H, W)), so that a caller that needs both computes the softmax once."""
         weights = self.weights(features)  # (B, K, H, W), sums to 1 over (H, W)
         xs, ys = self.grid(*weights.shape[-2:])
         xs, ys = xs.to(weights), ys.to(weights)
         x = (weights.sum(dim=2) * xs).sum(-1)  # (B, K): marginal over rows, then columns
         y = (weights.sum(dim=3) * ys).sum(-1)  # (B, K)
-        return torch.stack([x, y], dim=-1)  # (B, K, 2)
+        points = torch.stack([x, y], dim=-1)  # (B, K, 2)
+        return (points, weights) if return_weights else points
 
 
 def grid_sums(weights: torch.Tensor, grid: int) -> torch.Tensor:

@@ -221,6 +221,12 @@ class ModelConfig:
                 "ones; expected decoder_features=True"
             )
 
+    @property
+    def grid_inputs(self) -> int:
+        """K G^2: the LSTM's input columns for the grid (``map_grid``; 0 without it), which come
+        after the paper's 2K + M [+ D_p]."""
+        return self.num_points * self.map_grid**2
+
     def differences(self, base: "ModelConfig | None" = None) -> dict:
         """The fields that differ from ``base`` (default: the defaults, model D), for printing a
         variant."""
@@ -413,7 +419,7 @@ class DeepPredictiveModel(nn.Module):
             with torch.no_grad():
                 first.weight[k:] = as_is.weight  # (K, c2, 4, 4)
         if cfg.map_grid:  # the LSTM's input columns for the grid, after the paper's columns
-            paper, extra = self.lstm, k * cfg.map_grid**2
+            paper, extra = self.lstm, cfg.grid_inputs
             with torch.random.fork_rng():  # its own draws are all overwritten below
                 lstm = nn.LSTM(paper.input_size + extra, cfg.hidden, batch_first=True)
             bound = 1.0 / cfg.hidden**0.5  # torch's own initialisation of an LSTM's weights
@@ -489,7 +495,8 @@ class DeepPredictiveModel(nn.Module):
         # Point-based attention: CNN feature maps -> soft argmax -> attention points.
         maps = self._image_maps(image.reshape(n, 3, s, s))  # (N, 2K, 16, 16), N = B*T
         attention_maps, features = maps[:, :k], maps[:, k:]  # (N, K, 16, 16) each
-        points = self.soft_argmax(attention_maps)  # (N, K, 2)
+        # points (N, K, 2); with the grid (below) the softmax weights too, computed once
+        points, w = self.soft_argmax(attention_maps, return_weights=True)
 
         # Recurrent block: [points, joints, tactile features] at t -> hidden state h_t.
         lstm_in = [points.reshape(b, t, 2 * k), joints]  # (B, T, 2K), (B, T, M)
@@ -497,12 +504,10 @@ class DeepPredictiveModel(nn.Module):
             tac = self.tactile_encoder(tactile.reshape(n, CHANNELS, ROWS, COLS))  # (N, D_p)
             lstm_in.append(tac.reshape(b, t, -1))  # (B, T, D_p)
         if cfg.map_grid:  # not in the paper: the maps' weight on a G x G grid, G = map_grid
-            # the softmax once more, small beside the convolutions: the module's own call above
-            # stays whole (the paper's block; notebook 05 hooks it). The grid reads the maps
-            # without their gradient: the maps learn from the paper's terms only, as in the paper
-            w = self.soft_argmax.weights(attention_maps.detach())  # (N, K, 16, 16), sums to 1
-            grid = grid_sums(w, cfg.map_grid)  # (N, K, G, G)
-            lstm_in.append(grid.reshape(b, t, k * cfg.map_grid**2))  # (B, T, K G^2)
+            # read without their gradient: the maps learn from the paper's terms only, as in the
+            # paper
+            grid = grid_sums(w.detach(), cfg.map_grid)  # (N, K, G, G); w sums to 1 per map
+            lstm_in.append(grid.reshape(b, t, cfg.grid_inputs))  # (B, T, K G^2)
         x = torch.cat(lstm_in, dim=-1)  # (B, T, 2K + M [+ D_p] [+ K G^2])
         return x, points, features
 

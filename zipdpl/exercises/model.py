@@ -59,7 +59,7 @@ def _check_lstm_input(fn, model):
         k = m.cfg.num_points
         with torch.no_grad():
             want, points, _ = m.encode(image, tactile, joints)  # (B, T, n_in)
-            want = want[..., : want.shape[-1] - k * m.cfg.map_grid**2]  # the paper's columns
+            want = want[..., : want.shape[-1] - m.cfg.grid_inputs]  # the paper's columns
             feats = None
             if m.cfg.use_tactile:
                 feats = m.tactile_encoder(tactile.reshape(b * t, 6, 4, 4)).reshape(b, t, -1)
