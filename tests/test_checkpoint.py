@@ -134,6 +134,7 @@ def test_checkpoint_names_its_model(demos, tmp_path):
         "points_step_range": 1.0,
         "encoder_padding": "zeros",
         "map_grid": 0,
+        "feature_encoder": "shared",
     }
     recipe = load_checkpoint(tiny_checkpoint(demos, tmp_path / "r", epochs=1))
     assert recipe["config"]["joint_output"] == "step" and checkpoint_name(recipe) == "D" + "".join(
@@ -158,6 +159,7 @@ def test_checkpoint_names_its_model(demos, tmp_path):
     )
     assert not cfg.decoder_features and cfg.points_output == "points"
     assert cfg.encoder_padding == "zeros" and cfg.map_grid == 0
+    assert cfg.feature_encoder == "shared"
     assert checkpoint_name(old) == "D" + "".join(
         f"+{k}={v}" for k, v in sorted({**TINY, **PAPER_TACTILE, "map_grid": 0}.items())
     )

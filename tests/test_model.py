@@ -277,6 +277,65 @@ def test_decoder_features_detached_keeps_the_image_and_cuts_its_gradient():
         dataclasses.replace(small("D"), decoder_features_detached=True)
 
 
+def test_feature_encoder_separate_gives_the_feature_maps_their_own_cnn():
+    """``feature_encoder="separate"``: the K feature maps come from a CNN of their own. Its
+    weights set to the shared CNN's (the trunk and the maps' second K rows) give the shared
+    form's every output; the paper's weights start as the shared form's under one seed (the
+    maps' convolution keeps its first K rows); the feature maps reach nothing but the image;
+    and the image error reaches the attention's CNN only through the predicted points: with the
+    points head's weights zeroed the points no longer depend on the frame, and the image's
+    gradient on the attention's CNN is exactly zero, where the shared form's is not."""
+    cfg = small("D")
+    k = cfg.num_points
+    torch.manual_seed(0)
+    shared = DeepPredictiveModel(cfg).eval()
+    torch.manual_seed(0)
+    own = DeepPredictiveModel(dataclasses.replace(cfg, feature_encoder="separate")).eval()
+    got, want = own.state_dict(), shared.state_dict()
+    for name, w in want.items():
+        if name in ("maps.weight", "maps.bias"):
+            w = w[:k]  # the attention maps' rows
+        assert torch.equal(got[name], w), name
+    extra = sorted(set(got) - set(want))
+    assert extra and all(n.startswith("feature_cnn.") for n in extra)
+    assert not torch.equal(got["feature_cnn.0.weight"], got["trunk.0.weight"])  # its own draws
+    x = inputs(cfg)
+
+    # the shared CNN's feature half copied into the separate CNN: the same model
+    twin = {**got}
+    for i in (0, 2):
+        twin[f"feature_cnn.{i}.weight"] = want[f"trunk.{i}.weight"]
+        twin[f"feature_cnn.{i}.bias"] = want[f"trunk.{i}.bias"]
+    twin["feature_cnn.4.weight"], twin["feature_cnn.4.bias"] = (
+        want["maps.weight"][k:],
+        want["maps.bias"][k:],
+    )
+    own.load_state_dict(twin)
+    with torch.no_grad():
+        a, b = own(*x), shared(*x)
+        for field in ("image", "tactile", "joints", "points", "predicted_points"):
+            torch.testing.assert_close(getattr(a, field), getattr(b, field), atol=1e-6, rtol=0)
+        # the feature maps reach the image alone
+        own.feature_cnn[4].weight.mul_(-2.0)
+        c = own(*x)
+        assert (c.image - a.image).abs().max() > 1e-4
+        for field in ("tactile", "joints", "points", "predicted_points"):
+            assert torch.equal(getattr(c, field), getattr(a, field)), field
+
+    def attention_grads(model):
+        model.zero_grad()
+        model(*x).image.square().sum().backward()
+        return [p.grad for p in (*model.trunk.parameters(), *model.maps.parameters())]
+
+    for model in (own, shared):
+        with torch.no_grad():
+            model.points_head.weight.zero_()
+    assert all(g.abs().max() == 0 for g in attention_grads(own))
+    assert all(g.abs().max() > 1e-6 for g in attention_grads(shared))
+    with pytest.raises(ValueError, match="feature_encoder: expected 'shared' or 'separate'"):
+        dataclasses.replace(cfg, feature_encoder="own")
+
+
 @pytest.mark.parametrize("variant", "DE")
 def test_tactile_reading_head_is_the_reading_form_beside_the_step(variant):
     """``tactile_reading_head``: the second decoder's output is what the paper's reading form

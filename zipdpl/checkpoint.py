@@ -74,12 +74,14 @@ ABSENT_CONFIG = {
     "points_step_range": 1.0,
     "encoder_padding": "zeros",
     "map_grid": 0,
+    "feature_encoder": "shared",
 }
 """ModelConfig fields added after checkpoints were saved, and what a checkpoint without one did
 (before ``joint_output`` there was only the paper's angle output; before ``tactile_output``, the
 reading itself, where ``tactile_step_range`` is not read; before ``decoder_features``, the
 weighted maps alone, and nothing to detach; before ``points_output``, the points themselves;
-before ``encoder_padding``, zero padding)."""
+before ``encoder_padding``, zero padding; before ``map_grid``, no grid; before
+``feature_encoder``, the feature maps from the attention's CNN)."""
 
 
 def config_from_dict(d: dict) -> ModelConfig:

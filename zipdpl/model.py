@@ -85,6 +85,15 @@ class ModelConfig:
     """Standard deviation of the heatmaps around predicted points, in image units."""
     heatmap_weighting: bool = True
     """Weight the image feature maps by heatmaps of the predicted points (False: use them as is)."""
+    feature_encoder: str = "shared"
+    """Where the K image feature maps come from. "shared" (this project's reading of the paper's
+    figure): one convolution on the image CNN gives the K attention maps and the K feature maps,
+    so the image error (g_i) shapes the attention's CNN through the feature maps. "separate" (not
+    in the paper's text; the authors' lab library, EIPL's SARNN, builds it so): the feature maps
+    come from a CNN of their own (the same layers), and g_i reaches the attention's CNN only
+    through the predicted points' heatmaps. Measured with decoder_features, not adopted: the
+    image as with the shared CNN, the closed loop no better (docs/research-log.md, "The feature
+    maps from a CNN of their own, beside the weighted ones")."""
     decoder_features: bool = False
     """Not in the paper: give the image decoder the K feature maps as they are beside the K
     heatmap-weighted ones (2K channels), so that it can draw the scene away from the points while
@@ -209,6 +218,10 @@ class ModelConfig:
             raise ValueError(
                 "tactile_step_detached: the shared layers then learn from the second decoder's "
                 "reading alone; expected tactile_reading_head=True"
+            )
+        if self.feature_encoder not in ("shared", "separate"):
+            raise ValueError(
+                f"feature_encoder: expected 'shared' or 'separate', got {self.feature_encoder!r}"
             )
         if self.decoder_features and not self.heatmap_weighting:
             raise ValueError(
@@ -430,6 +443,22 @@ class DeepPredictiveModel(nn.Module):
                 lstm.weight_ih_l0[:, : paper.input_size] = paper.weight_ih_l0
                 lstm.weight_ih_l0[:, paper.input_size :].uniform_(-bound, bound)
             self.lstm = lstm
+        if cfg.feature_encoder == "separate":  # the feature maps' own CNN, drawn last of all
+            c1, c2, pad = *cfg.conv_channels, cfg.encoder_padding
+            self.feature_cnn = nn.Sequential(
+                nn.Conv2d(3, c1, 4, stride=2, padding=1, padding_mode=pad),  # (N, c1, 32, 32)
+                nn.ReLU(inplace=True),
+                nn.Conv2d(c1, c2, 4, stride=2, padding=1, padding_mode=pad),  # (N, c2, 16, 16)
+                nn.ReLU(inplace=True),
+                nn.Conv2d(c2, k, 3, padding=1, padding_mode=pad),  # (N, K, 16, 16)
+            )
+            # the shared convolution keeps the attention maps only: its first K rows, the
+            # paper's draws
+            maps = nn.utils.skip_init(nn.Conv2d, c2, k, 3, padding=1, padding_mode=pad)
+            with torch.no_grad():
+                maps.weight.copy_(self.maps.weight[:k])
+                maps.bias.copy_(self.maps.bias[:k])
+            self.maps = maps
 
     # ------------------------------------------------------------------------------------------
     def attention_maps(self, image: torch.Tensor) -> torch.Tensor:
@@ -470,9 +499,12 @@ class DeepPredictiveModel(nn.Module):
     # --- the paper's method, over (B, T) at once ----------------------------------------------
     def _image_maps(self, frames):
         """Frames (N, 3, H, W) -> the CNN's K attention maps and K feature maps (N, 2K, 16, 16)."""
-        trunk = self.trunk(frames.contiguous(memory_format=torch.channels_last))  # (N, c2, 16, 16)
+        frames = frames.contiguous(memory_format=torch.channels_last)
+        maps = self.maps(self.trunk(frames))  # (N, 2K, 16, 16); (N, K, 16, 16) with "separate"
+        if self.cfg.feature_encoder == "separate":  # not in the paper's text: their own CNN
+            maps = torch.cat([maps, self.feature_cnn(frames)], 1)  # (N, 2K, 16, 16)
         # .contiguous(): default layout from here to the decoder (see the note on layouts below).
-        return self.maps(trunk).contiguous()
+        return maps.contiguous()
 
     def _run(self, image, tactile, joints, state, b, t) -> ModelOutput:
         x, points, features = self.encode(image, tactile, joints)
