@@ -104,6 +104,45 @@ def test_bench_train_times_the_trainers_update_on_each_path(demos, monkeypatch):
         bench_train(paths=("float16",), data=demos)
 
 
+def test_bench_train_breakdown_sorts_the_profilers_operators(demos, capsys):
+    """``bench train --breakdown``: each operator of torch's profiler falls in one category by
+    its name (the autograd engine's records, which carry their operator's name, in the engine's),
+    and the categories' self times add up to the profiled total, at most the updates' wall time
+    at one thread; the convolutions and matrix products are there and take time."""
+    from zipdpl.bench_train import bench_train, op_category, print_report
+
+    names = {
+        "aten::convolution_backward": "convolutions",
+        "aten::mkldnn_convolution": "convolutions",
+        "aten::mm": "matrix products",
+        "aten::addmm": "matrix products",
+        "aten::_log_softmax_backward_data": "softmax and log-softmax",
+        "aten::_softmax": "softmax and log-softmax",
+        "aten::mkldnn_rnn_layer_backward": "LSTM",
+        "aten::normal_": "random draws (the input noise)",
+        "aten::copy_": "copies and fills",
+        "aten::fill_": "copies and fills",
+        "aten::_to_copy": "copies and fills",
+        "aten::mul": "other tensor operations",
+        "aten::sigmoid_backward": "other tensor operations",
+        "autograd::engine::evaluate_function: ConvolutionBackward0": "autograd and Python",
+        "Optimizer.step#Adam.step": "autograd and Python",
+        "ProfilerStep*": "autograd and Python",
+    }
+    assert {n: op_category(n) for n in names} == names
+    r = bench_train("D", repeats=1, paths=("float32",), data=demos, batch_size=2, window=8,
+                    matmul_n=64, breakdown=True)  # fmt: skip
+    b = r["breakdown"]
+    cats = b["categories_s"]
+    assert sum(cats.values()) == pytest.approx(b["profiled_s"], abs=1e-3)
+    assert all(v >= 0 for v in cats.values()) and list(cats.values()) == sorted(cats.values())[::-1]
+    assert cats["convolutions"] > 0 and cats["matrix products"] > 0 and cats["LSTM"] > 0
+    assert 0 < b["profiled_s"] <= 1.05 * b["wall_s"]
+    print_report(r)
+    out = capsys.readouterr().out
+    assert "where float32's update goes" in out and "convolutions" in out
+
+
 def test_bench_train_times_a_setting_of_the_model(demos, monkeypatch, capsys):
     """``bench train --set FIELD=VALUE`` times the update of the model with that ModelConfig
     field (as ``train --set``): the model the trainer's update receives has it, and its counted

@@ -307,6 +307,11 @@ def main(argv=None) -> int:
         metavar="FIELD=VALUE",
         help="bench train: a ModelConfig field of the model timed, as train's --set (repeatable)",
     )
+    parser.add_argument(
+        "--breakdown",
+        action="store_true",
+        help="bench train: also where float32's update spends its time (torch's profiler)",
+    )
     parser.add_argument("--json", help="also write the figures to this JSON file")
     args, rest = parser.parse_known_args(argv)
     if args.what == "sim":
@@ -335,7 +340,12 @@ def main(argv=None) -> int:
 
             paths = tuple(args.paths.split(","))
             r = bench_train.bench_train(
-                args.variant, args.threads, args.repeats, paths, overrides=args.overrides
+                args.variant,
+                args.threads,
+                args.repeats,
+                paths,
+                overrides=args.overrides,
+                breakdown=args.breakdown,
             )
             bench_train.print_report(r)
         else:
@@ -358,6 +368,8 @@ def check_args(args) -> None:
         load_checkpoint(args.checkpoint)
     if args.json is not None:
         check_writable("--json", args.json)
+    if args.breakdown and args.what != "train":
+        raise ValueError(f"--breakdown: only bench train profiles its update, not {args.what!r}")
     if args.set and args.what != "train":
         raise ValueError(f"--set: only bench train times a model with settings, not {args.what!r}")
     from zipdpl.train_cli import parse_settings

@@ -21,6 +21,7 @@ dense kernel reaches here. The first update of every path is compared with float
     python -m zipdpl bench train                        # 1 thread, all four paths
     python -m zipdpl bench train --threads 2 --paths float32,compile --repeats 7
     python -m zipdpl bench train --set conv_channels=16,32    # a ModelConfig setting's update
+    python -m zipdpl bench train --paths float32 --breakdown   # and where its time goes
 """
 
 import statistics
@@ -103,6 +104,58 @@ def update_flops(variant, dataset, batch_size, window=None, overrides=None) -> f
     return float(counter.get_total_flops())
 
 
+#: where an update's time goes: the profiler's operators by name, the first rule that matches
+#: (``op_category``); self time, so that every microsecond is counted once
+CATEGORIES = (
+    ("autograd and Python", ("autograd::", "optimizer")),
+    ("convolutions", ("conv",)),
+    ("matrix products", ("aten::mm", "aten::addmm", "aten::bmm", "aten::matmul", "aten::linear")),
+    ("softmax and log-softmax", ("softmax",)),
+    ("LSTM", ("rnn", "lstm")),
+    ("random draws (the input noise)", ("normal_", "uniform_", "bernoulli", "randn", "rand")),
+    ("copies and fills", ("copy_", "fill_", "zero_", "clone", "contiguous", "to_copy")),
+    ("other tensor operations", ("aten::",)),
+)
+
+
+def op_category(name: str) -> str:
+    """A profiler operator's name -> its category of ``CATEGORIES``: the autograd engine's and
+    the optimizer's own time first (their names hold their operators'), and what matches none
+    (the profiler's own records) is "autograd and Python" too."""
+    low = name.lower()
+    for category, keys in CATEGORIES:
+        if any(k in low for k in keys):
+            return category
+    return "autograd and Python"
+
+
+def update_breakdown(
+    variant, dataset, batch_size, window=None, overrides=None, updates: int = 3
+) -> dict:
+    """Where one float32 update's time goes (``bench train --breakdown``): torch's profiler over
+    ``updates`` updates after two warm-ups, the operators' self CPU time summed per category
+    (``op_category``), in seconds per update, largest first, with their sum ("profiled") and the
+    updates' own wall time ("wall", taken inside the profiler, which slows small operators)."""
+    from torch.profiler import ProfilerActivity, profile
+
+    tc, _, opt, parts, gen = _setup(variant, {}, dataset, window=window, overrides=overrides)
+    for _ in range(2):
+        _one_update(tc, opt, parts, gen, dataset, batch_size)
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        wall = sum(_one_update(tc, opt, parts, gen, dataset, batch_size)[0] for _ in range(updates))
+    totals: dict[str, float] = {}
+    for ev in prof.key_averages():
+        cat = op_category(ev.key)
+        totals[cat] = totals.get(cat, 0.0) + ev.self_cpu_time_total / 1e6 / updates
+    parts_s = dict(sorted(totals.items(), key=lambda kv: -kv[1]))
+    return {
+        "categories_s": {k: round(v, 4) for k, v in parts_s.items()},
+        "profiled_s": round(sum(parts_s.values()), 4),
+        "wall_s": round(wall / updates, 4),
+        "updates": updates,
+    }
+
+
 def bench_train(
     variant: str = "D",
     threads: int = 1,
@@ -113,12 +166,14 @@ def bench_train(
     window: int | None = None,
     matmul_n: int = 2048,
     overrides: dict | None = None,
+    breakdown: bool = False,
 ) -> dict:
     """The figures of ``bench train`` (module docstring) as a dict. ``data``: a demo folder
     (default the sample demos); ``window``: ticks per window (default the recipe's);
     ``matmul_n``: the matrix products' size (bfloat16 at most 512 where it is emulated, which
     runs some 200 times slower); ``overrides``: ModelConfig fields of the model timed (as
-    ``train --set``; default the recipe's D)."""
+    ``train --set``; default the recipe's D); ``breakdown``: also where float32's update spends
+    its time (``update_breakdown``)."""
     from zipdpl.checks import check_int
     from zipdpl.data import DemoDataset, find_demos
     from zipdpl.experiment import SAMPLE_DEMOS
@@ -177,6 +232,8 @@ def bench_train(
             "gflops": round(flops / med / 1e9, 2),
             **first[name],
         }
+    if breakdown:
+        res["breakdown"] = update_breakdown(variant, dataset, batch_size, window, overrides)
     return res
 
 
@@ -208,3 +265,11 @@ def print_report(r: dict) -> None:
         diff = max(abs(p["first_terms"][k] - v) / max(abs(v), 1e-12) for k, v in base.items())
         print(f"  first update's loss terms, {name} vs {r['baseline']}: largest relative "
               f"difference {diff:.2e}")  # fmt: skip
+    if "breakdown" in r:
+        b = r["breakdown"]
+        print(
+            f"  where float32's update goes (torch's profiler, self time per update; "
+            f"{b['profiled_s']:.3f} s profiled of {b['wall_s']:.3f} s wall):"
+        )
+        for name, t in b["categories_s"].items():
+            print(f"    {name:32s} {t:7.3f} s {100 * t / b['profiled_s']:5.1f} %")
