@@ -54,7 +54,14 @@ def test_help_lists_the_core_then_the_research_commands(capsys):
     for command in ("bench", "collect", "train", "evaluate", "reproduce", "demo"):
         assert f"\n  {command} " in core
     research_commands = ("blend", "dart", "noise", "smoothing", "burn-in", "feedback")
-    for command in (*research_commands, "cosine-lr", "warmup-lr", "state-weight", "probe"):
+    for command in (
+        *research_commands,
+        "cosine-lr",
+        "warmup-lr",
+        "step-lr",
+        "state-weight",
+        "probe",
+    ):
         assert f"\n  {command} " in research and command not in core
 
 
@@ -62,7 +69,7 @@ def test_help_lists_the_core_then_the_research_commands(capsys):
     "command",
     [
         "blend", "dart", "noise", "smoothing", "burn-in", "feedback", "cosine-lr", "warmup-lr",
-        "state-weight", "probe",
+        "step-lr", "state-weight", "probe",
     ],
 )  # fmt: skip
 def test_research_commands_dispatch(command, capsys):

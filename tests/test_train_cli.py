@@ -112,6 +112,11 @@ def _tiny_argv(demos, out, epochs=1):
         ("feedback", ["--feedback", "0.5"], {"feedback": 0.5}),
         ("cosine-lr", [], {"lr_schedule": "cosine"}),
         ("warmup-lr", ["--warmup-epochs", "1"], {"lr_schedule": "warmup", "warmup_epochs": 1}),
+        (
+            "step-lr",
+            ["--decay-epoch", "1", "--factor", "0.5", "--epochs", "2"],
+            {"lr_schedule": "step", "decay_epoch": 1, "decay_factor": 0.5},
+        ),
         ("state-weight", ["--weight", "iii=2"], {"state_weights": "iii=2"}),
     ],
 )
@@ -121,9 +126,11 @@ def test_the_research_commands_train_with_their_hooks(demos, tmp_path, command, 
     from zipdpl.__main__ import main
 
     run = tmp_path / command
-    assert main([command, *flags, *_tiny_argv(demos, run)]) == 0
+    epochs = int(flags[flags.index("--epochs") + 1]) if "--epochs" in flags else 1
+    assert main([command, *flags, *_tiny_argv(demos, run, epochs)]) == 0
     saved = load_checkpoint(run / "checkpoint.pt")["train_config"]
     assert {k: saved[k] for k in recorded} == recorded
     studies = {"burn_in", "feedback", "lr_schedule", "warmup_epochs", "state_weights"}
+    studies |= {"decay_epoch", "decay_factor"}
     assert not studies - set(recorded) & set(saved)
-    assert (saved["epochs"], saved["window"], saved["overrides"]["hidden"]) == (1, 5, 16)
+    assert (saved["epochs"], saved["window"], saved["overrides"]["hidden"]) == (epochs, 5, 16)

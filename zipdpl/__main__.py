@@ -22,6 +22,7 @@ research (measured, not adopted: docs/research-log.md; code in zipdpl/research/)
   feedback       train on a share of the model's own joint predictions
   cosine-lr      train with a cosine learning rate
   warmup-lr      train with a learning-rate warm-up over the first epochs
+  step-lr        train with the learning rate divided at one epoch (a step decay)
   state-weight   train with one bag state's windows drawn W times an epoch
   probe          what a model's points, maps and state carry about the path's bend (linear probes)
 """
@@ -48,6 +49,7 @@ RESEARCH = (
     "feedback",
     "cosine-lr",
     "warmup-lr",
+    "step-lr",
     "state-weight",
     "probe",
 )
@@ -98,6 +100,8 @@ def main(argv=None) -> int:
         from zipdpl.research.cosine_lr import main as run
     elif command == "warmup-lr":
         from zipdpl.research.warmup_lr import main as run
+    elif command == "step-lr":
+        from zipdpl.research.step_lr import main as run
     elif command == "state-weight":
         from zipdpl.research.state_weight import main as run
     elif command == "probe":

@@ -27,6 +27,8 @@ command, so that every logged run can be made again.
   (``python -m zipdpl cosine-lr``, with ``train``'s flags);
 - ``warmup_lr``: Adam's learning rate rising linearly over the first epochs
   (``python -m zipdpl warmup-lr --warmup-epochs W``, with ``train``'s flags);
+- ``step_lr``: Adam's learning rate divided once, at one epoch, a step decay
+  (``python -m zipdpl step-lr --decay-epoch D --factor F``, with ``train``'s flags);
 - ``state_weight``: one bag state's windows drawn W times an epoch, a heavier weight on its demos
   (``python -m zipdpl state-weight --weight iii=2``, with ``train``'s flags);
 - ``probe``: a measurement, like ``noise``: linear probes of what a trained model's attention
