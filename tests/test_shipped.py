@@ -36,7 +36,7 @@ def test_shipped_checkpoint_loads_as_model_d():
     assert ck["variant"] == "D" and ck["epoch"] == DEFAULT_EPOCHS and "optimizer" not in ck
     assert len(ck["train_files"]) == 36 and sorted(ck["demo_seeds"]) == list(range(36))
     assert checkpoint_name(ck) == "D" and ck["config"]["joint_output"] == "step"
-    from zipdpl.checkpoint import ABSENT_MEANS, config_from_dict
+    from zipdpl.checkpoint import ABSENT_CONFIG, ABSENT_MEANS, config_from_dict
     from zipdpl.model import ModelConfig
 
     recipe = TrainConfig()
@@ -49,8 +49,13 @@ def test_shipped_checkpoint_loads_as_model_d():
         assert ck["train_config"].get(k, ABSENT_MEANS[k]) == ABSENT_MEANS[k], k
     # the model is ModelConfig's default, every field stored: the recipe's D (the step output,
     # eight points, the maps on a 2 x 2 grid, the change of the reading beside the reading,
-    # detached)
-    assert set(ModelConfig().__dict__) == set(ck["config"])
+    # detached); a field added since (feature_encoder) is absent, and what its absence means is
+    # today's default
+    default = ModelConfig()
+    assert set(ck["config"]) <= set(default.__dict__)
+    added = set(default.__dict__) - set(ck["config"])
+    assert added <= {"feature_encoder"}
+    assert all(ABSENT_CONFIG[k] == getattr(default, k) for k in added)
     assert config_from_dict(ck["config"]) == ModelConfig()
     assert ck["config"]["num_points"] == 8 and ck["config"]["tactile_step_detached"] is True
     assert ck["config"]["map_grid"] == 2
