@@ -135,6 +135,7 @@ def test_checkpoint_names_its_model(demos, tmp_path):
         "encoder_padding": "zeros",
         "map_grid": 0,
         "feature_encoder": "shared",
+        "decoder_features_pool": 0,
     }
     recipe = load_checkpoint(tiny_checkpoint(demos, tmp_path / "r", epochs=1))
     assert recipe["config"]["joint_output"] == "step" and checkpoint_name(recipe) == "D" + "".join(

@@ -277,6 +277,45 @@ def test_decoder_features_detached_keeps_the_image_and_cuts_its_gradient():
         dataclasses.replace(small("D"), decoder_features_detached=True)
 
 
+def test_decoder_features_pool_gives_the_decoder_block_means():
+    """``decoder_features_pool=P``: the decoder's second K channels are the feature maps'
+    means over P x P blocks of cells, each block's mean repeated over its cells (numpy beside
+    torch, on the decoder's input); P = 1 is the maps as they are, bit for bit; the weighted
+    half and every other output are untouched."""
+    cfg = small("D", decoder_features=True)
+    k = cfg.num_points
+    x = inputs(cfg)
+    seen = {}
+
+    def keep_input(module, args, output):
+        seen["in"] = args[0].detach().clone()
+
+    outs = {}
+    for p in (0, 1, 4):
+        torch.manual_seed(0)
+        model = DeepPredictiveModel(dataclasses.replace(cfg, decoder_features_pool=p)).eval()
+        hook = model.image_decoder[0].register_forward_hook(keep_input)
+        with torch.no_grad():
+            _, _, features = model.encode(*x)  # (N, K, 16, 16), the maps as they are
+            outs[p] = (model(*x), seen["in"], features.numpy())
+        hook.remove()
+    plain, one, four = outs[0], outs[1], outs[4]
+    assert torch.equal(one[1], plain[1]) and torch.equal(one[0].image, plain[0].image)
+    f = four[2]  # (N, K, 16, 16)
+    n = f.shape[0]
+    means = f.reshape(n, k, 4, 4, 4, 4).mean(axis=(3, 5))  # (N, K, 4 blocks, 4 blocks)
+    want = np.repeat(np.repeat(means, 4, axis=2), 4, axis=3)  # each block's mean on its cells
+    np.testing.assert_allclose(four[1][:, k:].numpy(), want, rtol=0, atol=1e-6)
+    assert torch.equal(four[1][:, :k], plain[1][:, :k])  # the weighted maps as before
+    assert (four[0].image - plain[0].image).abs().max() > 1e-5
+    for field in ("joints", "tactile", "predicted_points"):
+        assert torch.equal(getattr(four[0], field), getattr(plain[0], field)), field
+    with pytest.raises(ValueError, match="decoder_features_pool: .* expected decoder_features"):
+        small("D", decoder_features_pool=4)
+    with pytest.raises(ValueError, match="expected 0 or a divisor of 16, got 3"):
+        small("D", decoder_features=True, decoder_features_pool=3)
+
+
 def test_feature_encoder_separate_gives_the_feature_maps_their_own_cnn():
     """``feature_encoder="separate"``: the K feature maps come from a CNN of their own. Its
     weights set to the shared CNN's (the trunk and the maps' second K rows) give the shared

@@ -75,13 +75,15 @@ ABSENT_CONFIG = {
     "encoder_padding": "zeros",
     "map_grid": 0,
     "feature_encoder": "shared",
+    "decoder_features_pool": 0,
 }
 """ModelConfig fields added after checkpoints were saved, and what a checkpoint without one did
 (before ``joint_output`` there was only the paper's angle output; before ``tactile_output``, the
 reading itself, where ``tactile_step_range`` is not read; before ``decoder_features``, the
 weighted maps alone, and nothing to detach; before ``points_output``, the points themselves;
 before ``encoder_padding``, zero padding; before ``map_grid``, no grid; before
-``feature_encoder``, the feature maps from the attention's CNN)."""
+``feature_encoder``, the feature maps from the attention's CNN; before
+``decoder_features_pool``, the maps as they are at their own cells)."""
 
 
 def config_from_dict(d: dict) -> ModelConfig:

@@ -106,6 +106,13 @@ class ModelConfig:
     as in the paper, while the decoder still draws the scene from them. It asks whether
     decoder_features costs the closed loop through the shared layers (docs/research-log.md, "The
     feature maps beside the weighted ones, detached")."""
+    decoder_features_pool: int = 0
+    """Not in the paper; with decoder_features: 0 passes the maps as they are at their 16 x 16
+    cells; P > 0 averages them over P x P blocks of cells first (P divides 16), so that the
+    decoder sees the scene's coarse layout (the bag, the table) from them, and the detail (the
+    teeth, the gripper) only through the heatmap-weighted maps at the predicted points. It asks
+    whether the decoder can draw the scene and still need the points (docs/research-log.md,
+    "The decoder's own maps, coarse")."""
     points_output: str = "points"
     """What the points head predicts. "points" (the paper): the attention points at t+1
     themselves, f^_{t+1} = sigmoid(y). "step" (not in the paper; as ``joint_output``): their
@@ -228,6 +235,19 @@ class ModelConfig:
                 "decoder_features: the unweighted feature maps beside the weighted ones need "
                 "heatmap_weighting=True (without it the decoder already sees them as they are)"
             )
+        check_int("decoder_features_pool", self.decoder_features_pool, 0)
+        if self.decoder_features_pool:
+            if not self.decoder_features:
+                raise ValueError(
+                    "decoder_features_pool: pools the maps as they are beside the weighted ones; "
+                    "expected decoder_features=True"
+                )
+            if (self.image_size // 4) % self.decoder_features_pool:
+                raise ValueError(
+                    f"decoder_features_pool: the maps are {self.image_size // 4} cells a side; "
+                    f"expected 0 or a divisor of {self.image_size // 4}, got "
+                    f"{self.decoder_features_pool!r}"
+                )
         if self.decoder_features_detached and not self.decoder_features:
             raise ValueError(
                 "decoder_features_detached: detaches the maps as they are beside the weighted "
@@ -578,6 +598,10 @@ class DeepPredictiveModel(nn.Module):
             # without their gradient with decoder_features_detached
             if cfg.decoder_features:
                 as_is = features.detach() if cfg.decoder_features_detached else features
+                if cfg.decoder_features_pool:  # each P x P block of cells its mean
+                    p = cfg.decoder_features_pool
+                    coarse = nn.functional.avg_pool2d(as_is, p)  # (N, K, 16/P, 16/P)
+                    as_is = coarse.repeat_interleave(p, 2).repeat_interleave(p, 3)
                 features = torch.cat([weighted, as_is], 1)
             else:
                 features = weighted
