@@ -111,10 +111,10 @@ class ModelConfig:
     cells; P > 0 averages them over P x P blocks of cells first (P divides 16), so that the
     decoder sees the scene's coarse layout (the bag, the table) from them, and the detail (the
     teeth, the gripper) only through the heatmap-weighted maps at the predicted points. It asks
-    whether the decoder can draw the scene and still need the points. Measured on two seeds:
-    P = 4 keeps the closed loop and the image errs by a third less than the recipe's, P = 2
-    loses (ii) on one seed; a candidate, not adopted (docs/research-log.md, "The decoder's own
-    maps, coarse")."""
+    whether the decoder can draw the scene and still need the points. Measured, not adopted:
+    with P = 4 the image errs by a third less than the recipe's on four seeds, and one of them
+    loses (ii) (77 of 90 against 89); P = 2 loses (ii) on one of two (docs/research-log.md, "The
+    decoder's own maps, coarse")."""
     points_output: str = "points"
     """What the points head predicts. "points" (the paper): the attention points at t+1
     themselves, f^_{t+1} = sigmoid(y). "step" (not in the paper; as ``joint_output``): their
