@@ -49,12 +49,12 @@ def test_shipped_checkpoint_loads_as_model_d():
         assert ck["train_config"].get(k, ABSENT_MEANS[k]) == ABSENT_MEANS[k], k
     # the model is ModelConfig's default, every field stored: the recipe's D (the step output,
     # eight points, the maps on a 2 x 2 grid, the change of the reading beside the reading,
-    # detached); a field added since (feature_encoder, decoder_features_pool) is absent, and
-    # what its absence means is today's default
+    # detached); a field added since is absent: checkpoint.ABSENT_CONFIG names it, and what its
+    # absence means is today's default
     default = ModelConfig()
     assert set(ck["config"]) <= set(default.__dict__)
     added = set(default.__dict__) - set(ck["config"])
-    assert added <= {"feature_encoder", "decoder_features_pool"}
+    assert added <= set(ABSENT_CONFIG)
     assert all(ABSENT_CONFIG[k] == getattr(default, k) for k in added)
     assert config_from_dict(ck["config"]) == ModelConfig()
     assert ck["config"]["num_points"] == 8 and ck["config"]["tactile_step_detached"] is True

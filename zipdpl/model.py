@@ -367,6 +367,18 @@ class ModelOutput:
     )  # fmt: skip
 
 
+def image_cnn(cfg: ModelConfig, out_channels: int) -> tuple:
+    """The image CNN's three convolutions, drawn in order: two 4x4 with stride 2 (64 -> 32 ->
+    16, ``conv_channels``) and a 3x3 to ``out_channels`` maps of 16 x 16 cells, all padded by
+    ``encoder_padding`` (docs/model.md)."""
+    c1, c2, pad = *cfg.conv_channels, cfg.encoder_padding
+    return (
+        nn.Conv2d(3, c1, 4, stride=2, padding=1, padding_mode=pad),  # (N, c1, 32, 32)
+        nn.Conv2d(c1, c2, 4, stride=2, padding=1, padding_mode=pad),  # (N, c2, 16, 16)
+        nn.Conv2d(c2, out_channels, 3, padding=1, padding_mode=pad),  # (N, out, 16, 16)
+    )
+
+
 class DeepPredictiveModel(nn.Module):
     """The paper's model and its ablations, selected by ``ModelConfig`` (see ``VARIANTS``)."""
 
@@ -376,17 +388,14 @@ class DeepPredictiveModel(nn.Module):
         if not isinstance(cfg, ModelConfig):
             raise ValueError(f"cfg: expected a ModelConfig, got {type(cfg).__name__}")
         self.cfg = cfg
-        k, c1, c2 = cfg.num_points, *cfg.conv_channels
+        k, c2 = cfg.num_points, cfg.conv_channels[1]
         self.feature_size = cfg.image_size // 4  # 64 -> 16 after two stride-2 convolutions
 
         # --- image feature extraction + attention point extraction (paper: CNN + soft argmax) ---
-        pad = cfg.encoder_padding
-        conv1 = nn.Conv2d(3, c1, 4, stride=2, padding=1, padding_mode=pad)  # (N, c1, 32, 32)
-        conv2 = nn.Conv2d(c1, c2, 4, stride=2, padding=1, padding_mode=pad)  # (N, c2, 16, 16)
-        self.trunk = nn.Sequential(conv1, nn.ReLU(inplace=True), conv2, nn.ReLU(inplace=True))
         # One convolution gives both the K attention maps (for soft argmax) and the K image
         # feature maps (weighted by heatmaps for the image prediction): (N, 2K, 16, 16).
-        self.maps = nn.Conv2d(c2, 2 * k, 3, padding=1, padding_mode=pad)
+        conv1, conv2, self.maps = image_cnn(cfg, 2 * k)
+        self.trunk = nn.Sequential(conv1, nn.ReLU(inplace=True), conv2, nn.ReLU(inplace=True))
         self.soft_argmax = SpatialSoftArgmax(
             cfg.temperature,
             image_size=(cfg.image_size, cfg.image_size),
@@ -466,16 +475,12 @@ class DeepPredictiveModel(nn.Module):
                 lstm.weight_ih_l0[:, paper.input_size :].uniform_(-bound, bound)
             self.lstm = lstm
         if cfg.feature_encoder == "separate":  # the feature maps' own CNN, drawn last of all
-            c1, c2, pad = *cfg.conv_channels, cfg.encoder_padding
-            self.feature_cnn = nn.Sequential(
-                nn.Conv2d(3, c1, 4, stride=2, padding=1, padding_mode=pad),  # (N, c1, 32, 32)
-                nn.ReLU(inplace=True),
-                nn.Conv2d(c1, c2, 4, stride=2, padding=1, padding_mode=pad),  # (N, c2, 16, 16)
-                nn.ReLU(inplace=True),
-                nn.Conv2d(c2, k, 3, padding=1, padding_mode=pad),  # (N, K, 16, 16)
-            )
+            f1, f2, f3 = image_cnn(cfg, k)  # the same layers, K maps: (N, K, 16, 16)
+            relu = nn.ReLU(inplace=True)
+            self.feature_cnn = nn.Sequential(f1, relu, f2, relu, f3)
             # the shared convolution keeps the attention maps only: its first K rows, the
             # paper's draws
+            c2, pad = cfg.conv_channels[1], cfg.encoder_padding
             maps = nn.utils.skip_init(nn.Conv2d, c2, k, 3, padding=1, padding_mode=pad)
             with torch.no_grad():
                 maps.weight.copy_(self.maps.weight[:k])
@@ -603,7 +608,7 @@ class DeepPredictiveModel(nn.Module):
                 if cfg.decoder_features_pool:  # each P x P block of cells its mean
                     p = cfg.decoder_features_pool
                     coarse = nn.functional.avg_pool2d(as_is, p)  # (N, K, 16/P, 16/P)
-                    as_is = coarse.repeat_interleave(p, 2).repeat_interleave(p, 3)
+                    as_is = coarse.repeat_interleave(p, 2).repeat_interleave(p, 3)  # 16 x 16
                 features = torch.cat([weighted, as_is], 1)
             else:
                 features = weighted
