@@ -136,6 +136,8 @@ def test_checkpoint_names_its_model(demos, tmp_path):
         "map_grid": 0,
         "feature_encoder": "shared",
         "decoder_features_pool": 0,
+        "points_step_head": False,
+        "image_step_head": False,
     }
     recipe = load_checkpoint(tiny_checkpoint(demos, tmp_path / "r", epochs=1))
     assert recipe["config"]["joint_output"] == "step" and checkpoint_name(recipe) == "D" + "".join(

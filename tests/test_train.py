@@ -598,3 +598,47 @@ def test_the_detached_step_trains_the_papers_model_seed_by_seed(demos, tmp_path,
         torch.testing.assert_close(runs["detached"][n], form[n], atol=1e-6, rtol=0, msg=n)
     far = max((runs["joined"][n] - form[n]).abs().max().item() for n in shared)
     assert far > 1e-4
+
+
+def test_the_second_heads_train_the_papers_model_as_without_them(demos, tmp_path):
+    """With the points' motion and the image's change predicted by heads of their own (not in
+    the paper), a training seed ends a three-epoch run with every weight of the model without
+    them where that run ends, bit for bit, and its log has their terms beside the paper's."""
+    runs, logs = {}, {}
+    for name, extra in (("plain", {}), ("heads", {"points_step_head": True,
+                                                   "image_step_head": True})):  # fmt: skip
+        tc = tiny_config(demos, tmp_path / name, "D", epochs=3)
+        tc = dataclasses_replace(tc, overrides={**tc.overrides, **extra})
+        path = train(tc, progress_bar=False)[1]
+        runs[name] = load_checkpoint(path)["model"]
+        logs[name] = read_log(Path(path).parent / "log.jsonl")
+    for n, v in runs["plain"].items():
+        assert torch.equal(runs["heads"][n], v), n
+    extra = set(runs["heads"]) - set(runs["plain"])
+    assert extra and all(n.startswith(("points_step.", "image_step_decoder.")) for n in extra)
+    for a, b in zip(logs["plain"], logs["heads"], strict=True):
+        assert all(a[k] == b[k] for k in ("image", "tactile", "joints", "points"))
+        assert b["points_step"] > 0 and b["image_step"] > 0 and "image_step" not in a
+
+
+def test_the_fall_over_the_last_fifth_is_a_least_squares_line():
+    """``fall_over_last``: the line through the last fifth's epochs by the normal equations
+    (written out here), its fall from its first to its last epoch over its first value; a term
+    that falls linearly gives its exact fall; terms not in the log are left out."""
+    rng = np.random.default_rng(0)
+    rows = [{"epoch": e, "image": 0.03 * 0.99**e * (1 + 0.05 * rng.standard_normal()),
+             "tactile": 1.0 - 0.002 * e} for e in range(50)]  # fmt: skip
+    falls = train_mod.fall_over_last(rows)
+    e = np.arange(40, 50, dtype=np.float64)
+    y = np.array([r["image"] for r in rows[40:]])
+    slope = ((e - e.mean()) * (y - y.mean())).sum() / ((e - e.mean()) ** 2).sum()
+    start = y.mean() + slope * (e[0] - e.mean())
+    end = y.mean() + slope * (e[-1] - e.mean())
+    assert set(falls) == {"image", "tactile"}
+    assert falls["image"] == pytest.approx((start - end) / start, rel=1e-9)
+    assert falls["tactile"] == pytest.approx(0.018 / 0.92, rel=1e-9)  # 0.92 at 40, 0.902 at 49
+    assert train_mod.fall_over_last(rows, share=0.5)["tactile"] == pytest.approx(0.048 / 0.95)
+    with pytest.raises(ValueError, match="share: expected a fraction"):
+        train_mod.fall_over_last(rows, share=1.5)
+    with pytest.raises(ValueError, match="rows: expected the log of at least 2 epochs"):
+        train_mod.fall_over_last(rows[:1])

@@ -76,6 +76,8 @@ ABSENT_CONFIG = {
     "map_grid": 0,
     "feature_encoder": "shared",
     "decoder_features_pool": 0,
+    "points_step_head": False,
+    "image_step_head": False,
 }
 """ModelConfig fields added after checkpoints were saved, and what a checkpoint without one did
 (before ``joint_output`` there was only the paper's angle output; before ``tactile_output``, the

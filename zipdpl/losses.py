@@ -24,7 +24,7 @@ raised in 10 equal steps on a log scale in between (x 10^(3/10), about x 2, ever
 It counts epochs, not batches: a schedule driven by per-batch calls ends several times too early.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
 import torch.nn.functional as F
@@ -47,7 +47,16 @@ class LossTerms:
     points: torch.Tensor
     """g_f, the attention-point term (before the weight alpha)."""
     total: torch.Tensor
-    """g = g_i + g_p + g_a + alpha * g_f."""
+    """g = g_i + g_p + g_a + alpha * g_f (+ g_f,step + g_i,step)."""
+    points_step: torch.Tensor | None = None
+    """Not in the paper, with ``ModelConfig.points_step_head``: g_f,step, the squared error of the
+    points' motion head against the encoder's next points (without their gradient); else None.
+    It trains that head only, and joins the total with weight 1 (alpha's small start would leave
+    Adam's steps to its epsilon)."""
+    image_step: torch.Tensor | None = None
+    """Not in the paper, with ``ModelConfig.image_step_head``: g_i,step, the squared error of the
+    image predicted as the change from the present frame; else None. It trains the change's
+    decoder only, and joins the total with weight 1."""
 
     def as_dict(self) -> dict:
         """Plain floats, for logs and progress bars (None terms left out)."""
@@ -148,7 +157,9 @@ def combined_loss(
     if not (alpha >= 0 and alpha < float("inf")):
         raise ValueError(f"alpha: expected a finite number >= 0, got {alpha!r}")
 
-    g_i = image_loss(out.image[:, :-1], image[:, 1:])
+    # the paper's image and points: the paper's decoder's and head's, where a second head predicts
+    paper_image = out.image if getattr(out, "paper_image", None) is None else out.paper_image
+    g_i = image_loss(paper_image[:, :-1], image[:, 1:])
     g_p = None
     if out.tactile is not None:
         if tactile is None:
@@ -169,9 +180,20 @@ def combined_loss(
         g_a = smt_joint_loss(out.joint_logits[:, :-1], target)
     else:
         g_a = joint_mse_loss(out.joint_code[:, :-1], code)
-    g_f = point_loss(out.predicted_points[:, :-1], out.points[:, 1:])
+    paper_points = getattr(out, "paper_points", None)
+    if paper_points is None:
+        paper_points = out.predicted_points
+    g_f = point_loss(paper_points[:, :-1], out.points[:, 1:])
 
-    terms = LossTerms(image=g_i, tactile=g_p, joints=g_a, points=g_f, total=None)
+    # not in the paper: the second heads (points_step_head, image_step_head), each on inputs
+    # without their gradient, against targets without theirs
+    g_f_step = g_i_step = None
+    if getattr(out, "paper_points", None) is not None:
+        g_f_step = point_loss(out.predicted_points[:, :-1], out.points[:, 1:].detach())
+    if getattr(out, "paper_image", None) is not None:
+        g_i_step = image_loss(out.image[:, :-1], image[:, 1:])
+
+    terms = LossTerms(g_i, g_p, g_a, g_f, None, g_f_step, g_i_step)
     return weigh(terms, alpha, joints_weight, image_weight, tactile_weight)
 
 
@@ -183,12 +205,16 @@ def weigh(
     tactile_weight: float = 1.0,
 ) -> LossTerms:
     """``terms`` with their total g = w_i g_i + w_p g_p + w_a g_a + alpha g_f (Eq. TotalLoss,
-    the weights 1 in the paper); the terms themselves unchanged."""
+    the weights 1 in the paper), and the second heads' terms with weight 1 where they are; the
+    terms themselves unchanged."""
     total = float(image_weight) * terms.image + float(joints_weight) * terms.joints
     total = total + float(alpha) * terms.points
     if terms.tactile is not None:
         total = total + float(tactile_weight) * terms.tactile
-    return LossTerms(terms.image, terms.tactile, terms.joints, terms.points, total)
+    for extra in (terms.points_step, terms.image_step):  # not in the paper
+        if extra is not None:
+            total = total + extra
+    return replace(terms, total=total)
 
 
 # --- the annealed weight alpha ----------------------------------------------------------------

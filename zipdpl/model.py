@@ -128,6 +128,25 @@ class ModelConfig:
     """With points_output="step": the width of the motion the head can express, in image units:
     1 covers +-0.5, the largest jumps of a trained model's points between ticks (an earlier
     shipped D's on nine demos: 0.69 of the image at most, 0.04 at the 99th percentile)."""
+    points_step_head: bool = False
+    """Not in the paper; with points_output="points": a second points head, on the LSTM's output
+    without its gradient, predicts the points' motion from the encoder's present points,
+    f^_{t+1} = f_t + points_step_range x (sigmoid(y) - 0.5), against the encoder's next points
+    without their gradient (``losses.combined_loss``: g_f,step). It is the prediction
+    (``ModelOutput.predicted_points``); the heatmaps stay at the paper's head's points
+    (``ModelOutput.paper_points``), and the shared layers learn exactly as without it. The
+    paper's points do two things at once, the image's heatmaps and the prediction of where the
+    attention goes, and the image term pulls them toward where the decoder draws best, so they
+    err 6-9x copying the present points (docs/research-log.md, "The predictions from heads of
+    their own")."""
+    image_step_head: bool = False
+    """Not in the paper: a second image decoder (the paper's two transposed convolutions), on
+    the paper's decoder's input and the feature maps as they are, both without their gradient,
+    predicts the change of the image from the present frame: i^_{t+1} = clip(i_t + 2 sigmoid(y)
+    - 1, 0, 1), its last layer zero at the start (copying the frame). It is the prediction
+    (``ModelOutput.image``); the paper's decoder's image stays in the loss as the paper has it
+    (``ModelOutput.paper_image``), and the shared layers learn exactly as without it (the same
+    reason and entry as ``points_step_head``)."""
     use_smt: bool = True
     """Predict joints through the softmax transformation (else as values with an MSE loss)."""
     bins: int = 1000
@@ -218,6 +237,11 @@ class ModelConfig:
                 f"points_output: expected 'points' or 'step', got {self.points_output!r}"
             )
         check_positive_float("points_step_range", self.points_step_range)
+        if self.points_step_head and self.points_output != "points":
+            raise ValueError(
+                "points_step_head: the second head predicts the motion beside the paper's points; "
+                f"expected points_output='points', got {self.points_output!r}"
+            )
         if self.tactile_reading_head and not (self.use_tactile and self.tactile_output == "step"):
             raise ValueError(
                 "tactile_reading_head: the second decoder predicts the reading beside the step; "
@@ -359,11 +383,18 @@ class ModelOutput:
     tactile_reading: torch.Tensor | None = None
     """(B, T, 6, 4, 4) with ``ModelConfig.tactile_reading_head`` (not in the paper): the second
     decoder's reading at t+1, in [0, 1], a training target only; else None."""
+    paper_points: torch.Tensor | None = None
+    """(B, T, K, 2) with ``ModelConfig.points_step_head`` (not in the paper): the paper's points
+    head's points for t+1, where the image's heatmaps are drawn (without the head they are
+    ``predicted_points``); else None."""
+    paper_image: torch.Tensor | None = None
+    """(B, T, 3, H, W) with ``ModelConfig.image_step_head`` (not in the paper): the paper's
+    decoder's image at t+1, in [0, 1] (without the head it is ``image``); else None."""
 
     #: the fields with a time axis (``step`` drops it; zipdpl/bench.py stacks steps along it)
     PER_TICK = (
         "image", "tactile", "joints", "joint_logits", "joint_code", "step_origin", "points",
-        "predicted_points", "tactile_reading",
+        "predicted_points", "tactile_reading", "paper_points", "paper_image",
     )  # fmt: skip
 
 
@@ -486,6 +517,19 @@ class DeepPredictiveModel(nn.Module):
                 maps.weight.copy_(self.maps.weight[:k])
                 maps.bias.copy_(self.maps.bias[:k])
             self.maps = maps
+        if cfg.points_step_head:  # the points' motion, from h without its gradient
+            self.points_step = nn.Linear(cfg.hidden, 2 * k)
+        if cfg.image_step_head:  # the image's change, from the decoder's input without gradient
+            c2 = cfg.conv_channels[1]
+            first = self.image_decoder[0]
+            last = nn.ConvTranspose2d(c2, 3, 4, stride=2, padding=1)  # (N, 3, 64, 64)
+            nn.init.zeros_(last.weight)  # a change of nothing at the start: copying the frame
+            nn.init.zeros_(last.bias)
+            self.image_step_decoder = nn.Sequential(
+                nn.ConvTranspose2d(first.in_channels + k, c2, 4, stride=2, padding=1),
+                nn.ReLU(inplace=True),
+                last,
+            )
 
     # ------------------------------------------------------------------------------------------
     def attention_maps(self, image: torch.Tensor) -> torch.Tensor:
@@ -539,7 +583,7 @@ class DeepPredictiveModel(nn.Module):
         # on CPUs without native bfloat16; TrainConfig.precision); a no-op otherwise
         with torch.autocast(x.device.type, enabled=False):
             h, state = self.lstm(x.float(), state)  # h: (B, T, hidden), over all T at once
-        return self.decode(h, state, points, features, joints, tactile)
+        return self.decode(h, state, points, features, joints, tactile, image)
 
     # ``encode`` and ``decode`` are the two halves of ``forward`` around the LSTM, public so that
     # a study can step the LSTM between them itself (zipdpl/research/feedback.py).
@@ -570,11 +614,13 @@ class DeepPredictiveModel(nn.Module):
         x = torch.cat(lstm_in, dim=-1)  # (B, T, 2K + M [+ D_p] [+ K G^2])
         return x, points, features
 
-    def decode(self, h, state, points, features, joints, tactile=None) -> ModelOutput:
+    def decode(self, h, state, points, features, joints, tactile=None, image=None) -> ModelOutput:
         """The LSTM's output h (B, T, hidden) and final ``state``, with ``encode``'s points and
         feature maps -> the predictions for t+1 (``ModelOutput``). ``joints``: the input joints
         (B, T, M), where the step starts (joint_output="step"); ``tactile``: the input tactility
-        (B, T, 6, 4, 4), where its change starts (tactile_output="step"; else unused)."""
+        (B, T, 6, 4, 4), where its change starts (tactile_output="step"; else unused);
+        ``image``: the input frames (B, T, 3, H, W), where the image's change starts
+        (image_step_head; else unused)."""
         b, t = h.shape[:2]
         cfg, n, k = self.cfg, b * t, self.cfg.num_points
         s = cfg.image_size
@@ -587,6 +633,13 @@ class DeepPredictiveModel(nn.Module):
         if cfg.points_output == "step":  # not in the paper: the motion from the present points
             here = points.reshape(b, t, k, 2).detach()  # f_t, the step's start
             predicted_points = here + cfg.points_step_range * (predicted_points - 0.5)
+        paper_points = None
+        if cfg.points_step_head:  # not in the paper: the motion, from h without its gradient
+            paper_points = predicted_points  # the paper's head's: the heatmaps' (B, T, K, 2)
+            here = points.reshape(b, t, k, 2).detach()  # f_t, the step's start
+            y = torch.sigmoid(self.points_step(h.detach())).reshape(b, t, k, 2)
+            predicted_points = here + cfg.points_step_range * (y - 0.5)  # (B, T, K, 2)
+        heatmap_points = predicted_points if paper_points is None else paper_points
         pred_tactile = reading = None
         if cfg.use_tactile:
             z = torch.tanh(self.tactile_head(h)).reshape(n, -1)  # (N, D_p)
@@ -599,7 +652,7 @@ class DeepPredictiveModel(nn.Module):
 
         # Image prediction: heatmaps of the predicted points weight the encoder's feature maps.
         if cfg.heatmap_weighting:
-            maps = heatmap(predicted_points.reshape(n, k, 2), self.feature_size, cfg.heatmap_width)
+            maps = heatmap(heatmap_points.reshape(n, k, 2), self.feature_size, cfg.heatmap_width)
             weighted = features * maps  # (N, K, 16, 16)
             # not in the paper (decoder_features): the maps as they are beside: (N, 2K, 16, 16),
             # without their gradient with decoder_features_detached
@@ -609,12 +662,28 @@ class DeepPredictiveModel(nn.Module):
                     p = cfg.decoder_features_pool
                     coarse = nn.functional.avg_pool2d(as_is, p)  # (N, K, 16/P, 16/P)
                     as_is = coarse.repeat_interleave(p, 2).repeat_interleave(p, 3)  # 16 x 16
+                maps_as_they_are = features
                 features = torch.cat([weighted, as_is], 1)
             else:
-                features = weighted
+                maps_as_they_are, features = features, weighted
+        else:
+            maps_as_they_are = features
         features = features.contiguous(memory_format=torch.channels_last)
         pred_image = self.image_decoder(features).contiguous()  # (N, 3, H, W)
         pred_image = pred_image.reshape(b, t, 3, s, s)  # (B, T, 3, H, W)
+        paper_image = None
+        if cfg.image_step_head:  # not in the paper: the change, from inputs without gradient
+            if image is None:
+                raise ValueError(
+                    "image: image_step_head predicts the change from the present frame; "
+                    "expected the input frames (B, T, 3, H, W), got None"
+                )
+            step_in = torch.cat([features.detach(), maps_as_they_are.detach()], 1)
+            step_in = step_in.contiguous(memory_format=torch.channels_last)  # (N, C + K, 16, 16)
+            y = self.image_step_decoder(step_in).contiguous().reshape(b, t, 3, s, s)
+            paper_image = pred_image
+            change = 2 * torch.sigmoid(y) - 1  # in (-1, 1); exactly 0 where y is
+            pred_image = (image + change).clamp(0.0, 1.0)  # (B, T, 3, H, W)
         # A note on layouts (plumbing): the convolutions run on channels-last tensors, everything
         # else on the default layout. Each switch is an explicit .contiguous(...), whose backward
         # converts the gradient too, so that no convolution meets a gradient in the other layout
@@ -632,6 +701,8 @@ class DeepPredictiveModel(nn.Module):
             predicted_points=predicted_points,
             state=state,
             tactile_reading=reading,
+            paper_points=paper_points,
+            paper_image=paper_image,
         )
 
     def joints_from_code(self, code, joints):

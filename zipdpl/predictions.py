@@ -12,6 +12,10 @@ predictions a model must beat to predict at all:
 - **attention points**: mean distance between the predicted points for t+1 and the encoder's
   points at t+1, in pixels of the camera image, beside copying the present points.
 
+Where a second head predicts (``ModelConfig.image_step_head``, ``points_step_head``; not in the
+paper), the prediction is its, and the paper's decoder's image and head's points are measured
+beside, as ``paper_image`` and ``paper_points``.
+
 Copying and the mean are oracles of a kind: the mean frame is computed from the very frames it
 is compared with. A model that errs more than a constant picture has not learnt to predict
 images, whatever its loss says.
@@ -32,8 +36,13 @@ PREDICTORS = {
     "image": ("model", "copy", "mean"),
     "tactile": ("model", "copy", "mean"),
     "points": ("model", "copy"),
+    "paper_image": ("model", "copy", "mean"),
+    "paper_points": ("model", "copy"),
 }
-UNITS = {"image": "grey levels", "tactile": "N", "points": "px"}
+UNITS = {
+    "image": "grey levels", "tactile": "N", "points": "px", "paper_image": "grey levels",
+    "paper_points": "px",
+}  # fmt: skip
 
 
 @torch.no_grad()
@@ -63,7 +72,7 @@ def prediction_errors(out, image, tactile, tactile_span, lengths=None) -> dict:
         return (x[:, 1:] * m).sum(1, keepdim=True) / pairs.reshape(b, *([1] * (x.dim() - 1)))
 
     res = {"pairs": pairs.long()}
-    target = image[:, 1:].float()
+    target = target_image = image[:, 1:].float()
     res["image"] = {
         "model": mean_over_pairs((out.image[:, :-1] - target).abs()) * 255,
         "copy": mean_over_pairs((image[:, :-1] - target).abs()) * 255,
@@ -83,6 +92,13 @@ def prediction_errors(out, image, tactile, tactile_span, lengths=None) -> dict:
         "model": mean_over_pairs((out.predicted_points[:, :-1] - nxt).norm(dim=-1) * px),
         "copy": mean_over_pairs((out.points[:, :-1] - nxt).norm(dim=-1) * px),
     }
+    # not in the paper: with a second head the paper's own, measured beside
+    if getattr(out, "paper_image", None) is not None:
+        err = mean_over_pairs((out.paper_image[:, :-1] - target_image).abs()) * 255
+        res["paper_image"] = {**res["image"], "model": err}
+    if getattr(out, "paper_points", None) is not None:
+        err = mean_over_pairs((out.paper_points[:, :-1] - nxt).norm(dim=-1) * px)
+        res["paper_points"] = {**res["points"], "model": err}
     return res
 
 
@@ -105,7 +121,10 @@ def log_fields(pooled: dict, prefix: str = "val_") -> dict:
     """``pool``'s result as the training log's fields: ``val_image_grey``, ``val_image_copy_grey``,
     ``val_image_mean_grey``, ``val_tactile_N`` (likewise), ``val_points_px``,
     ``val_points_copy_px``."""
-    short = {"image": "grey", "tactile": "N", "points": "px"}
+    short = {
+        "image": "grey", "tactile": "N", "points": "px", "paper_image": "grey",
+        "paper_points": "px",
+    }  # fmt: skip
     return {
         f"{prefix}{m}_{'' if p == 'model' else p + '_'}{short[m]}": round(x, 5)
         for m, v in pooled.items()

@@ -58,7 +58,7 @@ from zipdpl.checkpoint import (
     load_checkpoint,
     save_checkpoint,
 )
-from zipdpl.checks import check_int, check_number
+from zipdpl.checks import check_int, check_number, check_positive_float
 from zipdpl.data import LABELS, DemoDataset, add_noise, find_demos, split_demos
 from zipdpl.losses import AlphaSchedule, LossWeights, combined_loss, weigh
 from zipdpl.model import DeepPredictiveModel, ModelConfig, ModelOutput, get_variant, model_name
@@ -742,6 +742,42 @@ def read_log(path) -> list[dict]:
     return rows
 
 
+#: the predictive terms (issue 26's item 3 judges g_i and g_p; the rest are reported beside)
+PREDICTIVE_TERMS = ("image", "tactile", "points", "image_step", "points_step")
+
+
+#: the terms' symbols in the paper's Eq. (TotalLoss), for printing
+TERM_SYMBOLS = {
+    "image": "g_i", "tactile": "g_p", "points": "g_f", "image_step": "g_i,step",
+    "points_step": "g_f,step",
+}  # fmt: skip
+
+
+def fall_over_last(rows: list[dict], share: float = 0.2, terms=PREDICTIVE_TERMS) -> dict:
+    """How much each loss term in ``terms`` still falls over the last ``share`` of a run's log
+    ``rows`` (``read_log``): {term: (start - end) / start} of the least-squares line through the
+    term's values over those epochs (at least 2), start and end being the line's values at their
+    first and last epoch. Positive: still falling. A line uses every epoch of the span, where two
+    single epochs differ by several per cent from batch to batch. Terms absent from the log are
+    left out."""
+    check_positive_float("share", share)
+    if share > 1:
+        raise ValueError(f"share: expected a fraction in (0, 1], got {share!r}")
+    if len(rows) < 2:
+        raise ValueError(f"rows: expected the log of at least 2 epochs, got {len(rows)}")
+    n = max(2, int(round(len(rows) * share)))
+    last = rows[-n:]
+    ep = np.array([r["epoch"] for r in last], np.float64)
+    out = {}
+    for k in terms:
+        if k not in last[0]:
+            continue
+        slope, icept = np.polyfit(ep, np.array([r[k] for r in last], np.float64), 1)
+        start, end = icept + slope * ep[0], icept + slope * ep[-1]
+        out[k] = float((start - end) / start)
+    return out
+
+
 def _truncate_log(path: Path, epoch: int):
     """Keep the log rows of epochs before ``epoch`` (those the checkpoint covers)."""
     if not path.exists():
@@ -756,6 +792,8 @@ TERM_LABELS = {
     "tactile": "g_p tactility",
     "joints": "g_a joints",
     "points": "g_f attention points",
+    "points_step": "g_f,step points' motion (second head)",
+    "image_step": "g_i,step image's change (second head)",
 }
 
 

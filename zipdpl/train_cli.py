@@ -35,10 +35,13 @@ from zipdpl.train import (
     DEFAULT_EPOCHS,
     LOG,
     PAPER_EPOCHS,
+    TERM_SYMBOLS,
     Hooks,
     TrainConfig,
     TrainingDiverged,
     check_config,
+    fall_over_last,
+    read_log,
     train,
 )
 
@@ -255,6 +258,12 @@ def main(argv: list[str] | None = None, hooks: Hooks | None = None, p=None, make
         print(f"{command}: {e}", file=sys.stderr)
         return 2
     print(f"trained {tc.name()} for {tc.epochs} epochs in {time.time() - t:.0f} s; wrote {path}")
+    rows = read_log(Path(path).parent / LOG)
+    if len(rows) >= 2:  # issue 26's measure: have the predictive terms flattened?
+        falls = ", ".join(
+            f"{TERM_SYMBOLS[k]} {100 * v:.1f} %" for k, v in fall_over_last(rows).items()
+        )
+        print(f"the predictive terms' fall over the last fifth (a least-squares line): {falls}")
     return _release(a, path)
 
 

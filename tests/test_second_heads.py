@@ -1,0 +1,193 @@
+"""The second heads (not in the paper): the points' motion and the image's change, each predicted
+from the shared layers without their gradient (``ModelConfig.points_step_head``,
+``image_step_head``), beside the paper's points head and image decoder.
+
+What must hold: the paper's model trains exactly as without them (its weights, outputs and
+gradients bit for bit); their predictions are the formulas of their docstrings (recomputed here in
+float64 numpy from the model's own layers); their loss terms are the squared errors against the
+next data and reach their own heads only; ``step`` agrees with ``forward``; the fit measures the
+paper's image and points beside theirs."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+from tiny import B, T
+from tiny import model_inputs as inputs
+
+from zipdpl.losses import combined_loss
+from zipdpl.model import VARIANTS, DeepPredictiveModel, ModelConfig
+from zipdpl.predictions import pool, prediction_errors
+
+HEADS = dict(points_step_head=True, image_step_head=True)
+
+
+def small(variant="D", **kw):
+    return dataclasses.replace(VARIANTS[variant], bins=50, hidden=16, **kw)
+
+
+def loss_of(model, image, tactile, joints, alpha=0.01):
+    out = model(image, tactile, joints)
+    smt = model.smt if model.cfg.use_smt else None
+    return out, combined_loss(out, image, tactile, joints, alpha, smt, joints_weight=50.0)
+
+
+@pytest.mark.parametrize("variant", "AD")
+def test_the_heads_leave_the_papers_model_as_it_is(variant):
+    """One seed: the paper's weights start alike, and the paper's outputs, loss terms and every
+    paper weight's gradient of the total are equal bit for bit with and without the heads."""
+    image, tactile, joints = inputs(small(variant), seed=1)
+    tac = tactile if VARIANTS[variant].use_tactile else None
+    runs = []
+    for kw in ({}, HEADS):
+        torch.manual_seed(0)
+        model = DeepPredictiveModel(small(variant, **kw))
+        out, lt = loss_of(model, image, tac, joints)
+        lt.total.backward()
+        runs.append((model, out, lt))
+    (plain, p_out, p_lt), (heads, h_out, h_lt) = runs
+    grads = {n: p.grad for n, p in heads.named_parameters()}
+    for name, prm in plain.named_parameters():
+        assert torch.equal(prm, dict(heads.named_parameters())[name]), name
+        assert torch.equal(prm.grad, grads[name]), name
+    new = set(grads) - set(dict(plain.named_parameters()))
+    assert new and all(n.startswith(("points_step.", "image_step_decoder.")) for n in new)
+    assert torch.equal(h_out.paper_image, p_out.image)
+    assert torch.equal(h_out.paper_points, p_out.predicted_points)
+    assert torch.equal(h_out.joints, p_out.joints)
+    for term in ("image", "joints", "points", "tactile"):
+        a, b = getattr(p_lt, term), getattr(h_lt, term)
+        assert (a is None and b is None) or torch.equal(a, b), term
+    assert p_out.paper_image is None and p_out.paper_points is None
+    assert p_lt.points_step is None and p_lt.image_step is None
+
+
+def test_the_points_motion_is_the_present_points_plus_the_decoded_step():
+    """f^_{t+1} = f_t + points_step_range x (sigmoid(W h + b) - 0.5), the second head's W and b,
+    h the LSTM's output (the LSTM run by the test); forward and step agree."""
+    torch.manual_seed(0)
+    cfg = small(points_step_head=True, points_step_range=0.4)
+    model = DeepPredictiveModel(cfg).eval()
+    image, tactile, joints = inputs(cfg, seed=3)
+    with torch.no_grad():
+        out = model(image, tactile, joints)
+        x, points, _ = model.encode(image, tactile, joints)
+        h, _ = model.lstm(x)
+    w, bias = (v.detach().numpy().astype(np.float64) for v in model.points_step.parameters())
+    y = 1 / (1 + np.exp(-(h.numpy().astype(np.float64) @ w.T + bias)))  # (B, T, 2K)
+    f = points.numpy().astype(np.float64).reshape(B, T, cfg.num_points, 2)
+    want = f + 0.4 * (y.reshape(B, T, cfg.num_points, 2) - 0.5)
+    np.testing.assert_allclose(out.predicted_points.numpy(), want, atol=1e-6, rtol=0)
+    # the paper's head is the paper's: sigmoid of its own layer
+    w, bias = (v.detach().numpy().astype(np.float64) for v in model.points_head.parameters())
+    y = 1 / (1 + np.exp(-(h.numpy().astype(np.float64) @ w.T + bias)))
+    np.testing.assert_allclose(
+        out.paper_points.numpy(), y.reshape(B, T, cfg.num_points, 2), atol=1e-6, rtol=0
+    )
+    last = None
+    for t in range(T):
+        last = model.step(image[:, t], tactile[:, t], joints[:, t], last and last.state)
+        for name in ("predicted_points", "paper_points", "image", "paper_image"):
+            a, b = getattr(last, name), getattr(out, name)
+            if b is None:
+                assert a is None, name
+            else:
+                torch.testing.assert_close(a, b[:, t], atol=1e-5, rtol=0, msg=name)
+
+
+def test_the_image_change_starts_at_copying_and_is_clipped_to_the_unit_range():
+    """At the start the change's last layer is zero: i^_{t+1} = i_t exactly. With that layer's
+    bias b (weights zero) the change is 2 sigmoid(b) - 1 per channel, and the sum is clipped to
+    [0, 1] (numpy beside it); forward and step agree."""
+    torch.manual_seed(0)
+    cfg = small(image_step_head=True)
+    model = DeepPredictiveModel(cfg).eval()
+    image, tactile, joints = inputs(cfg, seed=4)
+    with torch.no_grad():
+        assert torch.equal(model(image, tactile, joints).image, image)
+        b = torch.tensor([0.8, -1.5, 0.1])
+        model.image_step_decoder[2].bias.copy_(b)
+        out = model(image, tactile, joints)
+    change = 2 / (1 + np.exp(-b.numpy().astype(np.float64))) - 1  # (3,)
+    want = np.clip(image.numpy().astype(np.float64) + change[:, None, None], 0, 1)
+    np.testing.assert_allclose(out.image.numpy(), want, atol=1e-6, rtol=0)
+    assert out.paper_points is None and out.paper_image.shape == out.image.shape
+    last = None
+    for t in range(T):
+        with torch.no_grad():
+            last = model.step(image[:, t], tactile[:, t], joints[:, t], last and last.state)
+        torch.testing.assert_close(last.image, out.image[:, t], atol=1e-5, rtol=0)
+        torch.testing.assert_close(last.paper_image, out.paper_image[:, t], atol=1e-5, rtol=0)
+    with pytest.raises(ValueError, match="image: image_step_head .* got None"):
+        x, points, features = model.encode(image, tactile, joints)
+        model.decode(model.lstm(x)[0], None, points, features, joints, tactile)
+
+
+def test_the_heads_loss_terms_are_their_squared_errors_and_train_them_alone():
+    """g_f,step = mean (f^_step - f_{t+1})^2 and g_i,step = mean (i^_step - i_{t+1})^2 over the
+    pairs (t, t+1) (numpy), each added to the total with weight 1; the paper's terms are measured
+    on the paper's points and image. Each step term's gradient reaches its own head only."""
+    torch.manual_seed(0)
+    model = DeepPredictiveModel(small(**HEADS))
+    with torch.no_grad():  # a change that is not nothing
+        model.image_step_decoder[2].weight.normal_(0, 0.1)
+    image, tactile, joints = inputs(model.cfg, seed=5)
+    out, lt = loss_of(model, image, tactile, joints, alpha=0.01)
+    f = lambda v: v.detach().numpy().astype(np.float64)  # noqa: E731
+    nxt = f(out.points)[:, 1:]
+    assert lt.points_step.item() == pytest.approx(
+        ((f(out.predicted_points)[:, :-1] - nxt) ** 2).mean(), rel=1e-5
+    )
+    assert lt.points.item() == pytest.approx(
+        ((f(out.paper_points)[:, :-1] - nxt) ** 2).mean(), rel=1e-5
+    )
+    assert lt.image_step.item() == pytest.approx(
+        ((f(out.image)[:, :-1] - f(image)[:, 1:]) ** 2).mean(), rel=1e-5
+    )
+    assert lt.image.item() == pytest.approx(
+        ((f(out.paper_image)[:, :-1] - f(image)[:, 1:]) ** 2).mean(), rel=1e-5
+    )
+    want = 1.0 * lt.image + 50.0 * lt.joints + 0.01 * lt.points + lt.tactile
+    want = want + lt.points_step + lt.image_step
+    assert lt.total.item() == pytest.approx(want.item(), rel=1e-6)
+    for term, head in (("points_step", "points_step."), ("image_step", "image_step_decoder.")):
+        model.zero_grad(set_to_none=True)
+        out, lt = loss_of(model, image, tactile, joints)
+        getattr(lt, term).backward()
+        reached = {n for n, p in model.named_parameters() if p.grad is not None and p.grad.any()}
+        assert reached and all(n.startswith(head) for n in reached), (term, reached)
+
+
+def test_the_fit_measures_the_papers_image_and_points_beside_the_heads():
+    """``prediction_errors`` gives the paper's decoder's image and head's points as
+    ``paper_image`` and ``paper_points``, in the units and with the baselines of ``image`` and
+    ``points`` (numpy beside it); ``pool`` carries them."""
+    torch.manual_seed(0)
+    model = DeepPredictiveModel(small(**HEADS)).eval()
+    image, tactile, joints = inputs(model.cfg, seed=6)
+    with torch.no_grad():
+        out = model(image, tactile, joints)
+    res = prediction_errors(out, image, tactile, np.ones(6))
+    f = lambda v: v.numpy().astype(np.float64)  # noqa: E731
+    grey = np.abs(f(out.paper_image)[:, :-1] - f(image)[:, 1:]).mean(axis=(1, 2, 3, 4)) * 255
+    np.testing.assert_allclose(res["paper_image"]["model"].numpy(), grey, rtol=1e-5)
+    np.testing.assert_allclose(res["paper_image"]["copy"].numpy(), res["image"]["copy"].numpy())
+    px = np.linalg.norm(f(out.paper_points)[:, :-1] - f(out.points)[:, 1:], axis=-1)
+    np.testing.assert_allclose(
+        res["paper_points"]["model"].numpy(), px.mean(axis=(1, 2)) * 64, rtol=1e-5
+    )
+    # the heads' own image starts as copying
+    np.testing.assert_allclose(res["image"]["model"].numpy(), res["image"]["copy"].numpy())
+    pooled = pool([res])
+    assert set(pooled) == {"image", "tactile", "points", "paper_image", "paper_points"}
+    plain = DeepPredictiveModel(small()).eval()
+    with torch.no_grad():
+        assert "paper_image" not in prediction_errors(
+            plain(image, tactile, joints), image, tactile, np.ones(6)
+        )
+
+
+def test_the_points_head_beside_the_points_motion_is_refused():
+    with pytest.raises(ValueError, match="points_step_head: .* expected points_output='points'"):
+        ModelConfig(points_step_head=True, points_output="step")
