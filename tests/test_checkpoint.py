@@ -18,7 +18,7 @@ from zipdpl.checkpoint import (
     load_checkpoint,
     model_from_checkpoint,
 )
-from zipdpl.model import PAPER_TACTILE
+from zipdpl.model import PAPER_HEADS, PAPER_TACTILE
 from zipdpl.policy import Policy
 
 
@@ -150,7 +150,7 @@ def test_checkpoint_names_its_model(demos, tmp_path):
     # decoder predicted the reading itself, and its image decoder read the weighted maps alone
     # (the previous shipped D, 2026-12-15, was such a checkpoint), and its LSTM took no grid
     paper_tactile = _paper_tactile()
-    paper_tactile["overrides"]["map_grid"] = 0
+    paper_tactile["overrides"].update(map_grid=0, **PAPER_HEADS)  # nor the second heads
     old = load_checkpoint(tiny_checkpoint(demos, tmp_path / "old", epochs=1, **paper_tactile))
     for k in set(ABSENT_CONFIG) - {"joint_output"}:
         del old["config"][k]
@@ -163,6 +163,7 @@ def test_checkpoint_names_its_model(demos, tmp_path):
     assert not cfg.decoder_features and cfg.points_output == "points"
     assert cfg.encoder_padding == "zeros" and cfg.map_grid == 0
     assert cfg.feature_encoder == "shared"
+    assert not cfg.points_step_head and not cfg.image_step_head
     assert checkpoint_name(old) == "D" + "".join(
         f"+{k}={v}" for k, v in sorted({**TINY, **PAPER_TACTILE, "map_grid": 0}.items())
     )

@@ -157,6 +157,7 @@ def test_bench_train_times_a_setting_of_the_model(demos, monkeypatch, capsys):
     import zipdpl.train as train_mod
     from zipdpl.bench_train import bench_train, update_flops
     from zipdpl.data import DemoDataset, find_demos
+    from zipdpl.model import PAPER_HEADS
 
     seen, real = [], train_mod.update
 
@@ -165,24 +166,59 @@ def test_bench_train_times_a_setting_of_the_model(demos, monkeypatch, capsys):
         return real(model, opt, batch, alpha, weights, forward, loss)
 
     monkeypatch.setattr(train_mod, "update", spy)
-    wide = {"conv_channels": (16, 32), "num_points": 2}
+    wide = {"conv_channels": (16, 32), "num_points": 2, **PAPER_HEADS}  # the CNN's work alone
     r = bench_train("D", repeats=1, paths=("float32",), data=demos, batch_size=2, window=8,
                     matmul_n=64, overrides=wide)  # fmt: skip
     assert {(c.conv_channels, c.num_points) for c in seen} == {((16, 32), 2)}
     assert r["model"] == "D+conv_channels=(16, 32)+num_points=2"
     ds = DemoDataset(find_demos(demos))
-    plain = update_flops("D", ds, 2, window=8)
+    plain = update_flops("D", ds, 2, window=8, overrides=PAPER_HEADS)
     assert r["update_gflop"] == pytest.approx(update_flops("D", ds, 2, 8, wide) / 1e9, abs=0.01)
     assert update_flops("D", ds, 2, 8, wide) > 1.5 * plain
     refused = {
         "--set: num_points": ["bench", "train", "--set", "num_points=0"],
         "--set expects FIELD=VALUE": ["bench", "train", "--set", "conv_channels"],
         "--set: only bench train": ["bench", "policy", "--set", "num_points=8"],
+        "--versus: num_points": ["bench", "train", "--versus", "num_points=0"],
+        "--versus: only bench train": ["bench", "model", "--versus", "num_points=8"],
     }
     for said, argv in refused.items():
         with pytest.raises(SystemExit):
             main(argv)
         assert said in capsys.readouterr().err, argv
+
+
+def test_bench_train_times_a_second_model_beside_the_first(demos, monkeypatch, capsys):
+    """``--versus FIELD=VALUE``: a second model, the first with that field, timed in the same
+    interleaved loop on the float32 path, with its own counted work. Without the second heads the
+    model's first update has the recipe's paper terms exactly (the heads change nothing else)."""
+    import zipdpl.train as train_mod
+    from zipdpl.bench_train import bench_train, print_report, update_flops
+    from zipdpl.data import DemoDataset, find_demos
+    from zipdpl.model import PAPER_HEADS
+
+    seen, real = [], train_mod.update
+
+    def spy(model, opt, batch, alpha, weights=None, forward=None, loss=None):
+        seen.append(model.cfg.image_step_head)
+        return real(model, opt, batch, alpha, weights, forward, loss)
+
+    monkeypatch.setattr(train_mod, "update", spy)
+    r = bench_train("D", repeats=2, paths=("float32",), data=demos, batch_size=2, window=8,
+                    matmul_n=64, versus=PAPER_HEADS)  # fmt: skip
+    name = "float32, points_step_head=False,image_step_head=False"
+    assert list(r["paths"]) == ["float32", name]
+    # two warm-ups each, then interleaved (then one more each, counting the work)
+    assert seen == [True, True, False, False, True, False, True, False, True, False]
+    ds = DemoDataset(find_demos(demos))
+    for path, fields in (("float32", {}), (name, PAPER_HEADS)):
+        want = update_flops("D", ds, 2, 8, fields) / 1e9
+        assert r["paths"][path]["update_gflop"] == pytest.approx(want, abs=0.01)
+    a, b = r["paths"]["float32"]["first_terms"], r["paths"][name]["first_terms"]
+    assert all(a[k] == b[k] for k in ("image", "tactile", "joints", "points"))
+    assert "image_step" in a and "image_step" not in b
+    print_report(r)
+    assert f"{name} vs float32: largest relative difference 0.00e+00" in capsys.readouterr().out
 
 
 def test_a_bfloat16_run_trains_and_refuses_other_precisions(demos, tmp_path):

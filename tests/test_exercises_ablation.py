@@ -81,9 +81,9 @@ def test_variant_slips_fail_and_are_named(capsys):
     # B with tactile features: B takes no tactility, so it never reads them
     assert not check_variant(dataclasses.replace(VARIANTS["B"], tactile_features=32))
     assert "model B in effect" in capsys.readouterr().out
-    # D with the points' step range of a points output it does not use
-    assert not check_variant(ModelConfig(points_step_range=0.5))
-    assert "model D in effect" in capsys.readouterr().out
+    # A with SMT bins: A predicts joint values, without the SMT
+    assert not check_variant(dataclasses.replace(VARIANTS["A"], bins=500))
+    assert "model A in effect" in capsys.readouterr().out
     # a change that is read: the SMT's sigma shapes the loss's targets, not the forward pass
     assert check_variant(ModelConfig(sigma=0.05))
     cfg = solutions.my_variant()

@@ -15,6 +15,7 @@ from zipdpl.experiment import experiment, summary, train_and_evaluate
 from zipdpl.model import (
     PAPER_FORM,
     PAPER_TACTILE,
+    UNNAMED,
     VARIANTS,
     ModelConfig,
     get_variant,
@@ -39,8 +40,10 @@ NAMES = [
         ModelConfig(**PAPER_FORM),
         "D+joint_output=angle+map_grid=0+num_points=4+tactile_output=reading"
         "+tactile_reading_head=False+tactile_step_detached=False",
-        ("D", PAPER_FORM),
+        ("D", {k: v for k, v in PAPER_FORM.items() if k not in UNNAMED}),  # the heads: unnamed
     ),
+    # the second heads change no weight of the rest and are left out of the name
+    (get_variant("D", points_step_head=False, image_step_head=False), "D", ("D", {})),
     (get_variant("A", hidden=50), "A+hidden=50", ("A", {"hidden": 50})),
     (
         get_variant("C", num_points=2, hidden=8),

@@ -51,10 +51,18 @@ def test_errors_are_the_proposals_minus_the_experts_commands(env, ckpt):
     # too): grey levels, N per taxel and axis, pixels
     pr = got["prediction"]
     frames = np.array(rec["image"], np.float64)[: n + 1] / 255  # (n + 1, H, W, 3)
-    pred = np.array([o.image[0].permute(1, 2, 0).numpy() for o in predicted[:n]], np.float64)
+
+    def frames_of(field):  # (n, H, W, 3): an image field of the policy's outputs
+        return np.array([getattr(o, field)[0].permute(1, 2, 0).numpy() for o in predicted[:n]],
+                        np.float64)  # fmt: skip
+
+    pred = frames_of("step_image")  # the recipe's: the second decoder's change of the frame
     assert len(frames) == n + 1 and int(pr["pairs"][0]) == n
     assert float(pr["image"]["model"][0]) == pytest.approx(
         255 * np.abs(pred - frames[1:]).mean(), rel=1e-4
+    )
+    assert float(pr["paper_image"]["model"][0]) == pytest.approx(
+        255 * np.abs(frames_of("image") - frames[1:]).mean(), rel=1e-4
     )
     assert float(pr["image"]["copy"][0]) == pytest.approx(
         255 * np.abs(frames[:-1] - frames[1:]).mean(), rel=1e-4
@@ -64,10 +72,11 @@ def test_errors_are_the_proposals_minus_the_experts_commands(env, ckpt):
         np.abs(newtons[:-1] - newtons[1:]).mean(), rel=1e-3
     )
     enc = np.array([o.points[0].numpy() for o in predicted], np.float64)  # (n + 1, K, 2)
-    nxt = np.array([o.predicted_points[0].numpy() for o in predicted], np.float64)
-    assert float(pr["points"]["model"][0]) == pytest.approx(
-        64 * np.linalg.norm(nxt[:-1] - enc[1:], axis=-1).mean(), rel=1e-4
-    )
+    for key, field in (("points", "step_points"), ("paper_points", "predicted_points")):
+        nxt = np.array([getattr(o, field)[0].numpy() for o in predicted], np.float64)
+        assert float(pr[key]["model"][0]) == pytest.approx(
+            64 * np.linalg.norm(nxt[:-1] - enc[1:], axis=-1).mean(), rel=1e-4
+        )
 
 
 def test_a_held_frame_gives_the_policy_the_first_frame_and_the_expert_the_scene(env, ckpt):
@@ -128,7 +137,9 @@ def test_fit_reports_every_state_and_all(ckpt):
     for block in res["states"].values():
         assert set(block) == {*PREDICTORS, "prediction"}
         assert len(block["model"]["error"]["joints"]) == 7
-        assert set(block["prediction"]) == {"image", "tactile", "points"}
+        assert set(block["prediction"]) == {
+            "image", "tactile", "points", "paper_image", "paper_points"
+        }  # fmt: skip
         assert block["prediction"]["image"]["copy"] < block["prediction"]["image"]["mean"]
     # copying the joints errs by about one tick's motion: a few mrad, never zero
     assert 0.5 < res["states"]["all"]["stand_still"]["error"]["mean"] < 20

@@ -13,7 +13,7 @@ from zipdpl.losses import (
     point_loss,
     smt_joint_loss,
 )
-from zipdpl.model import PAPER_TACTILE, VARIANTS, DeepPredictiveModel
+from zipdpl.model import PAPER_HEADS, PAPER_TACTILE, VARIANTS, DeepPredictiveModel
 from zipdpl.smt import SoftmaxTransform
 
 
@@ -67,9 +67,10 @@ def _batch(cfg, b=2, t=4, seed=0):
 
 def test_combined_loss_pairs_predictions_with_the_next_step():
     # the paper's angle output (the SMT target is the next joints themselves) and its one tactile
-    # decoder (the recipe's g_p with the reading's decoder beside it: tests/test_model.py)
+    # decoder (the recipe's g_p with the reading's decoder beside it: tests/test_model.py), and its
+    # prediction heads alone (the second heads' terms: tests/test_second_heads.py)
     torch.manual_seed(0)
-    paper = dict(joint_output="angle", **PAPER_TACTILE)
+    paper = dict(joint_output="angle", **PAPER_TACTILE, **PAPER_HEADS)
     cfg = dataclasses.replace(VARIANTS["D"], bins=30, hidden=8, **paper)
     model = DeepPredictiveModel(cfg)
     image, tactile, joints = _batch(cfg)
@@ -102,7 +103,7 @@ def test_combined_loss_pairs_predictions_with_the_next_step():
 
 def test_combined_loss_without_smt_and_tactility():
     torch.manual_seed(0)
-    cfg = dataclasses.replace(VARIANTS["A"], hidden=8, joint_output="angle")
+    cfg = dataclasses.replace(VARIANTS["A"], hidden=8, joint_output="angle", **PAPER_HEADS)
     model = DeepPredictiveModel(cfg)
     image, _, joints = _batch(cfg)
     out = model(image, None, joints)

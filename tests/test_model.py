@@ -12,6 +12,7 @@ from tiny import model_inputs as inputs
 
 from zipdpl.model import (
     PAPER_FORM,
+    PAPER_HEADS,
     PAPER_TACTILE,
     VARIANTS,
     DeepPredictiveModel,
@@ -22,8 +23,10 @@ from zipdpl.model import (
 
 
 def small(variant, **kw):
-    # Small sizes keep the test quick; the paper's sizes are checked in test_paper_sizes.
-    return dataclasses.replace(VARIANTS[variant], bins=50, hidden=16, **kw)
+    # Small sizes keep the test quick; the paper's sizes are checked in test_paper_sizes. Without
+    # the second heads unless asked (the heads: tests/test_second_heads.py), so that each
+    # setting here is tested on the paper's prediction heads alone.
+    return dataclasses.replace(VARIANTS[variant], bins=50, hidden=16, **{**PAPER_HEADS, **kw})
 
 
 @pytest.mark.parametrize("joint_output", ["step", "angle"])
@@ -82,7 +85,10 @@ def test_variants_are_the_papers_list():
         "tactile_output": "reading",
         "tactile_reading_head": False,
         "tactile_step_detached": False,
+        "points_step_head": False,
+        "image_step_head": False,
     }
+    assert all(v.points_step_head and v.image_step_head for v in VARIANTS.values())  # the recipe's
 
 
 @pytest.mark.parametrize("joint_output", ["step", "angle"])
@@ -166,8 +172,12 @@ def test_gradients_reach_every_parameter(variant):
     from zipdpl.losses import combined_loss
 
     torch.manual_seed(0)
-    cfg = small(variant)
+    cfg = small(variant, points_step_head=True, image_step_head=True)  # the recipe's heads too
     model = DeepPredictiveModel(cfg)
+    with (
+        torch.no_grad()
+    ):  # the change's last layer starts at zero, which stops its first's gradient
+        model.image_step_decoder[2].weight.normal_(0, 0.01)
     image, tactile, joints = inputs(cfg)
     out = model(image, tactile, joints)
     loss = combined_loss(out, image, tactile, joints, alpha=0.1, smt=getattr(model, "smt", None))
@@ -522,6 +532,16 @@ def test_settings_not_in_the_paper_leave_its_initial_weights(variant, extra):
         assert as_is.abs().max() <= bound
         assert as_is.std().item() == pytest.approx(bound / np.sqrt(3), rel=0.15)  # uniform's
         assert not torch.equal(as_is, got["image_decoder.0.weight"][:k])
+
+
+def test_the_parameters_keep_the_order_of_older_runs():
+    """Runs' optimizer states hold the parameters in their order: the image CNN's trunk, then the
+    maps' convolution, then the rest (the order of D's checkpoints since 2026-12-15)."""
+    names = [n for n, _ in DeepPredictiveModel(VARIANTS["D"]).named_parameters()]
+    assert names[:6] == ["trunk.0.weight", "trunk.0.bias", "trunk.2.weight", "trunk.2.bias",
+                         "maps.weight", "maps.bias"]  # fmt: skip
+    assert names.index("lstm.weight_ih_l0") < names.index("points_head.weight")
+    assert names[-6:-4] == ["points_step.weight", "points_step.bias"]  # the second heads last
 
 
 def test_paper_sizes_and_parameter_counts():

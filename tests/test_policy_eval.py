@@ -72,6 +72,9 @@ def test_act_is_the_models_step_scaled_back(ckpts, env, variant):
     assert (
         h[0]["predicted_image"].shape == (64, 64, 3) and h[0]["predicted_image"].dtype == np.uint8
     )
+    assert h[0]["paper_image"].shape == (64, 64, 3) and h[0]["paper_points"].shape == (8, 2)
+    if model.cfg.image_step_head:  # the prediction is the change's decoder's, beside the paper's
+        assert not np.array_equal(h[0]["predicted_image"], h[0]["paper_image"])
     if variant in "AB":  # no tactility: none predicted
         assert h[0]["predicted_tactile"] is None
     else:

@@ -1,6 +1,7 @@
 """The second heads (not in the paper): the points' motion and the image's change, each predicted
 from the shared layers without their gradient (``ModelConfig.points_step_head``,
-``image_step_head``), beside the paper's points head and image decoder.
+``image_step_head``; ``ModelOutput.step_points``, ``step_image``), beside the paper's points head
+and image decoder.
 
 What must hold: the paper's model trains exactly as without them (its weights, outputs and
 gradients bit for bit); their predictions are the formulas of their docstrings (recomputed here in
@@ -17,14 +18,15 @@ from tiny import B, T
 from tiny import model_inputs as inputs
 
 from zipdpl.losses import combined_loss
-from zipdpl.model import VARIANTS, DeepPredictiveModel, ModelConfig
+from zipdpl.model import PAPER_HEADS, VARIANTS, DeepPredictiveModel, ModelConfig
 from zipdpl.predictions import pool, prediction_errors
 
-HEADS = dict(points_step_head=True, image_step_head=True)
+HEADS = dict(points_step_head=True, image_step_head=True)  # the recipe's
 
 
 def small(variant="D", **kw):
-    return dataclasses.replace(VARIANTS[variant], bins=50, hidden=16, **kw)
+    """The variant at small sizes, without the heads unless ``kw`` asks for them."""
+    return dataclasses.replace(VARIANTS[variant], bins=50, hidden=16, **{**PAPER_HEADS, **kw})
 
 
 def loss_of(model, image, tactile, joints, alpha=0.01):
@@ -53,13 +55,15 @@ def test_the_heads_leave_the_papers_model_as_it_is(variant):
         assert torch.equal(prm.grad, grads[name]), name
     new = set(grads) - set(dict(plain.named_parameters()))
     assert new and all(n.startswith(("points_step.", "image_step_decoder.")) for n in new)
-    assert torch.equal(h_out.paper_image, p_out.image)
-    assert torch.equal(h_out.paper_points, p_out.predicted_points)
-    assert torch.equal(h_out.joints, p_out.joints)
+    for name in ("image", "predicted_points", "joints", "tactile", "points"):
+        a, b = getattr(p_out, name), getattr(h_out, name)
+        assert (a is None and b is None) or torch.equal(a, b), name
     for term in ("image", "joints", "points", "tactile"):
         a, b = getattr(p_lt, term), getattr(h_lt, term)
         assert (a is None and b is None) or torch.equal(a, b), term
-    assert p_out.paper_image is None and p_out.paper_points is None
+    assert p_out.step_image is None and p_out.step_points is None
+    assert torch.equal(h_out.prediction("image"), h_out.step_image)
+    assert torch.equal(p_out.prediction("points"), p_out.predicted_points)
     assert p_lt.points_step is None and p_lt.image_step is None
 
 
@@ -78,17 +82,17 @@ def test_the_points_motion_is_the_present_points_plus_the_decoded_step():
     y = 1 / (1 + np.exp(-(h.numpy().astype(np.float64) @ w.T + bias)))  # (B, T, 2K)
     f = points.numpy().astype(np.float64).reshape(B, T, cfg.num_points, 2)
     want = f + 0.4 * (y.reshape(B, T, cfg.num_points, 2) - 0.5)
-    np.testing.assert_allclose(out.predicted_points.numpy(), want, atol=1e-6, rtol=0)
+    np.testing.assert_allclose(out.step_points.numpy(), want, atol=1e-6, rtol=0)
     # the paper's head is the paper's: sigmoid of its own layer
     w, bias = (v.detach().numpy().astype(np.float64) for v in model.points_head.parameters())
     y = 1 / (1 + np.exp(-(h.numpy().astype(np.float64) @ w.T + bias)))
     np.testing.assert_allclose(
-        out.paper_points.numpy(), y.reshape(B, T, cfg.num_points, 2), atol=1e-6, rtol=0
+        out.predicted_points.numpy(), y.reshape(B, T, cfg.num_points, 2), atol=1e-6, rtol=0
     )
     last = None
     for t in range(T):
         last = model.step(image[:, t], tactile[:, t], joints[:, t], last and last.state)
-        for name in ("predicted_points", "paper_points", "image", "paper_image"):
+        for name in ("predicted_points", "step_points", "image", "step_image"):
             a, b = getattr(last, name), getattr(out, name)
             if b is None:
                 assert a is None, name
@@ -105,20 +109,20 @@ def test_the_image_change_starts_at_copying_and_is_clipped_to_the_unit_range():
     model = DeepPredictiveModel(cfg).eval()
     image, tactile, joints = inputs(cfg, seed=4)
     with torch.no_grad():
-        assert torch.equal(model(image, tactile, joints).image, image)
+        assert torch.equal(model(image, tactile, joints).step_image, image)
         b = torch.tensor([0.8, -1.5, 0.1])
         model.image_step_decoder[2].bias.copy_(b)
         out = model(image, tactile, joints)
     change = 2 / (1 + np.exp(-b.numpy().astype(np.float64))) - 1  # (3,)
     want = np.clip(image.numpy().astype(np.float64) + change[:, None, None], 0, 1)
-    np.testing.assert_allclose(out.image.numpy(), want, atol=1e-6, rtol=0)
-    assert out.paper_points is None and out.paper_image.shape == out.image.shape
+    np.testing.assert_allclose(out.step_image.numpy(), want, atol=1e-6, rtol=0)
+    assert out.step_points is None and out.step_image.shape == out.image.shape
     last = None
     for t in range(T):
         with torch.no_grad():
             last = model.step(image[:, t], tactile[:, t], joints[:, t], last and last.state)
         torch.testing.assert_close(last.image, out.image[:, t], atol=1e-5, rtol=0)
-        torch.testing.assert_close(last.paper_image, out.paper_image[:, t], atol=1e-5, rtol=0)
+        torch.testing.assert_close(last.step_image, out.step_image[:, t], atol=1e-5, rtol=0)
     with pytest.raises(ValueError, match="image: image_step_head .* got None"):
         x, points, features = model.encode(image, tactile, joints)
         model.decode(model.lstm(x)[0], None, points, features, joints, tactile)
@@ -137,16 +141,16 @@ def test_the_heads_loss_terms_are_their_squared_errors_and_train_them_alone():
     f = lambda v: v.detach().numpy().astype(np.float64)  # noqa: E731
     nxt = f(out.points)[:, 1:]
     assert lt.points_step.item() == pytest.approx(
-        ((f(out.predicted_points)[:, :-1] - nxt) ** 2).mean(), rel=1e-5
+        ((f(out.step_points)[:, :-1] - nxt) ** 2).mean(), rel=1e-5
     )
     assert lt.points.item() == pytest.approx(
-        ((f(out.paper_points)[:, :-1] - nxt) ** 2).mean(), rel=1e-5
+        ((f(out.predicted_points)[:, :-1] - nxt) ** 2).mean(), rel=1e-5
     )
     assert lt.image_step.item() == pytest.approx(
-        ((f(out.image)[:, :-1] - f(image)[:, 1:]) ** 2).mean(), rel=1e-5
+        ((f(out.step_image)[:, :-1] - f(image)[:, 1:]) ** 2).mean(), rel=1e-5
     )
     assert lt.image.item() == pytest.approx(
-        ((f(out.paper_image)[:, :-1] - f(image)[:, 1:]) ** 2).mean(), rel=1e-5
+        ((f(out.image)[:, :-1] - f(image)[:, 1:]) ** 2).mean(), rel=1e-5
     )
     want = 1.0 * lt.image + 50.0 * lt.joints + 0.01 * lt.points + lt.tactile
     want = want + lt.points_step + lt.image_step
@@ -169,14 +173,23 @@ def test_the_fit_measures_the_papers_image_and_points_beside_the_heads():
     with torch.no_grad():
         out = model(image, tactile, joints)
     res = prediction_errors(out, image, tactile, np.ones(6))
-    f = lambda v: v.numpy().astype(np.float64)  # noqa: E731
-    grey = np.abs(f(out.paper_image)[:, :-1] - f(image)[:, 1:]).mean(axis=(1, 2, 3, 4)) * 255
-    np.testing.assert_allclose(res["paper_image"]["model"].numpy(), grey, rtol=1e-5)
-    np.testing.assert_allclose(res["paper_image"]["copy"].numpy(), res["image"]["copy"].numpy())
-    px = np.linalg.norm(f(out.paper_points)[:, :-1] - f(out.points)[:, 1:], axis=-1)
-    np.testing.assert_allclose(
-        res["paper_points"]["model"].numpy(), px.mean(axis=(1, 2)) * 64, rtol=1e-5
-    )
+
+    def f(v):
+        return v.numpy().astype(np.float64)
+
+    def grey(x):  # (B, T, 3, H, W) -> (B,): mean |error| against the next frame, grey levels
+        return np.abs(f(x)[:, :-1] - f(image)[:, 1:]).mean(axis=(1, 2, 3, 4)) * 255
+
+    def px(x):  # (B, T, K, 2) -> (B,): mean distance to the encoder's next points, pixels
+        return np.linalg.norm(f(x)[:, :-1] - f(out.points)[:, 1:], axis=-1).mean(axis=(1, 2)) * 64
+
+    for name, paper, step, err in (
+        ("image", out.image, out.step_image, grey),
+        ("points", out.predicted_points, out.step_points, px),
+    ):
+        np.testing.assert_allclose(res[name]["model"].numpy(), err(step), rtol=1e-5)
+        np.testing.assert_allclose(res[f"paper_{name}"]["model"].numpy(), err(paper), rtol=1e-5)
+        np.testing.assert_allclose(res[f"paper_{name}"]["copy"].numpy(), res[name]["copy"].numpy())
     # the heads' own image starts as copying
     np.testing.assert_allclose(res["image"]["model"].numpy(), res["image"]["copy"].numpy())
     pooled = pool([res])

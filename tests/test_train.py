@@ -18,7 +18,7 @@ from zipdpl.checkpoint import (
     save_checkpoint,
 )
 from zipdpl.data import load_demo, save_demo
-from zipdpl.model import PAPER_TACTILE
+from zipdpl.model import PAPER_HEADS, PAPER_TACTILE
 from zipdpl.policy import Policy
 from zipdpl.train import TrainingDiverged, read_log, train
 
@@ -108,6 +108,20 @@ def test_resume_refuses_other_settings(demos, tmp_path):
         train(tiny_config(demos, tmp_path, variant="B", epochs=2), resume=True, progress_bar=False)
     with pytest.raises(ValueError, match="changed settings .*lr"):
         train(tiny_config(demos, tmp_path, epochs=2, lr=0.01), resume=True, progress_bar=False)
+
+
+def test_resume_refuses_an_optimizer_state_of_parameters_in_another_order(demos, tmp_path):
+    """torch maps a saved Adam state to the parameters by their order alone: a state whose
+    moments do not fit (here the first two parameters' swapped) is refused before any step."""
+    path = tiny_checkpoint(demos, tmp_path, epochs=1)
+    ckpt = load_checkpoint(path)
+    state = ckpt["optimizer"]["state"]
+    state[0], state[2] = state[2], state[0]  # trunk.0.weight's and trunk.2.weight's moments
+    save_checkpoint(path, ckpt)
+    with pytest.raises(
+        ValueError, match="cannot be restored .*'exp_avg' for parameter 0 has shape"
+    ):
+        train(tiny_config(demos, tmp_path, epochs=2), resume=True, progress_bar=False)
 
 
 def test_resume_refuses_demos_of_another_scene(demos, tmp_path):
@@ -244,6 +258,7 @@ def test_combined_loss_weights_g_a_only():
     many = combined_loss(out, img, tac, j, 0.1, smt=model.smt, joints_weight=20.0)
     assert many.joints.item() == pytest.approx(one.joints.item())
     by_hand = one.image + one.tactile + 20.0 * one.joints + 0.1 * one.points
+    by_hand = by_hand + one.points_step + one.image_step  # the second heads' terms, weight 1
     assert many.total.item() == pytest.approx(by_hand.item(), rel=1e-6)
 
 
@@ -578,12 +593,13 @@ def test_the_detached_step_trains_the_papers_model_seed_by_seed(demos, tmp_path,
     layers go elsewhere. The initial weights (zipdpl/model.py, ``_draw_extras``) make the pair.
     Without the grid (``map_grid=0``, the paper's): the grid's LSTM columns are drawn after every
     other setting's weights, so with the reading's decoder drawn before them they start elsewhere
-    (test_model.py, ``test_settings_not_in_the_paper_leave_its_initial_weights``)."""
+    (test_model.py, ``test_settings_not_in_the_paper_leave_its_initial_weights``); likewise
+    without the second heads, drawn after the grid."""
     step = {"tactile_output": "step", "tactile_reading_head": True}
     forms = {
-        "form": {**PAPER_TACTILE, "map_grid": 0},  # the paper's reading form
-        "detached": {**step, "tactile_step_detached": True, "map_grid": 0},  # the recipe's
-        "joined": {**step, "tactile_step_detached": False, "map_grid": 0},
+        "form": {**PAPER_TACTILE, "map_grid": 0, **PAPER_HEADS},  # the paper's reading form
+        "detached": {**step, "tactile_step_detached": True, "map_grid": 0, **PAPER_HEADS},
+        "joined": {**step, "tactile_step_detached": False, "map_grid": 0, **PAPER_HEADS},
     }
     runs = {}
     for name, extra in forms.items():
@@ -605,8 +621,7 @@ def test_the_second_heads_train_the_papers_model_as_without_them(demos, tmp_path
     the paper), a training seed ends a three-epoch run with every weight of the model without
     them where that run ends, bit for bit, and its log has their terms beside the paper's."""
     runs, logs = {}, {}
-    for name, extra in (("plain", {}), ("heads", {"points_step_head": True,
-                                                   "image_step_head": True})):  # fmt: skip
+    for name, extra in (("plain", PAPER_HEADS), ("heads", {})):  # the recipe has the heads
         tc = tiny_config(demos, tmp_path / name, "D", epochs=3)
         tc = dataclasses_replace(tc, overrides={**tc.overrides, **extra})
         path = train(tc, progress_bar=False)[1]

@@ -56,16 +56,19 @@ def test_full_sets_the_papers_setting_and_typed_flags_win(monkeypatch):
         "tactile_output": "reading",
         "tactile_reading_head": False,
         "tactile_step_detached": False,
+        "points_step_head": False,
+        "image_step_head": False,
     }
+    named = {k: v for k, v in paper.items() if "_step_head" not in k}  # the heads: not named
     assert FULL_MODEL == paper and tc.overrides == FULL_MODEL
     assert tc.model_config() == ModelConfig(**paper)
-    assert tc.name() == "D" + "".join(f"+{k}={v}" for k, v in sorted(paper.items()))
+    assert tc.name() == "D" + "".join(f"+{k}={v}" for k, v in sorted(named.items()))
     tc, _ = config_from_args(["--full", "--joint-loss", "per_joint", "--epochs", "5"])
     assert (tc.joint_loss, tc.epochs, tc.alpha_end_epoch) == ("per_joint", 5, 1000)
     tc, _ = config_from_args(["--full", "--set", "joint_output=step", "--set", "num_points=8"])
     assert tc.overrides == {**paper, "joint_output": "step", "num_points": 8}
     assert tc.name() == "D" + "".join(
-        f"+{k}={v}" for k, v in sorted(paper.items()) if k not in ("joint_output", "num_points")
+        f"+{k}={v}" for k, v in sorted(named.items()) if k not in ("joint_output", "num_points")
     )
     # without --full: the recipe's model
     assert config_from_args([])[0].model_config() == ModelConfig()

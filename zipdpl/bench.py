@@ -308,6 +308,14 @@ def main(argv=None) -> int:
         help="bench train: a ModelConfig field of the model timed, as train's --set (repeatable)",
     )
     parser.add_argument(
+        "--versus",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="bench train: a second model, the first with this ModelConfig field, timed beside it "
+        "on the float32 path (repeatable)",
+    )
+    parser.add_argument(
         "--breakdown",
         action="store_true",
         help="bench train: also where float32's update spends its time (torch's profiler)",
@@ -346,6 +354,7 @@ def main(argv=None) -> int:
                 paths,
                 overrides=args.overrides,
                 breakdown=args.breakdown,
+                versus=args.versus_fields,
             )
             bench_train.print_report(r)
         else:
@@ -372,16 +381,20 @@ def check_args(args) -> None:
         raise ValueError(f"--breakdown: only bench train profiles its update, not {args.what!r}")
     if args.set and args.what != "train":
         raise ValueError(f"--set: only bench train times a model with settings, not {args.what!r}")
+    if args.versus and args.what != "train":
+        raise ValueError(f"--versus: only bench train times a second model, not {args.what!r}")
     from zipdpl.train_cli import parse_settings
 
     args.overrides = parse_settings(args.set)
-    if args.overrides:
-        from zipdpl.model import get_variant
+    args.versus_fields = parse_settings(args.versus)
+    for flag, fields in (("--set", args.overrides), ("--versus", args.versus_fields)):
+        if fields:
+            from zipdpl.model import get_variant
 
-        try:
-            get_variant(args.variant, **args.overrides)
-        except (TypeError, ValueError) as e:
-            raise ValueError(f"--set: {e}") from None
+            try:
+                get_variant(args.variant, **{**args.overrides, **fields})
+            except (TypeError, ValueError) as e:
+                raise ValueError(f"{flag}: {e}") from None
 
 
 def _bench_model(args) -> dict:

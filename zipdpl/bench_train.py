@@ -22,6 +22,10 @@ dense kernel reaches here. The first update of every path is compared with float
     python -m zipdpl bench train --threads 2 --paths float32,compile --repeats 7
     python -m zipdpl bench train --set conv_channels=16,32    # a ModelConfig setting's update
     python -m zipdpl bench train --paths float32 --breakdown   # and where its time goes
+    python -m zipdpl bench train --paths float32 --versus image_step_head=False  # a setting's cost
+
+``--versus FIELD=VALUE`` (repeatable) times a second model beside the first, on the float32 path
+and in the same interleaved loop: what a setting costs, as a ratio measured side by side.
 """
 
 import statistics
@@ -167,13 +171,16 @@ def bench_train(
     matmul_n: int = 2048,
     overrides: dict | None = None,
     breakdown: bool = False,
+    versus: dict | None = None,
 ) -> dict:
     """The figures of ``bench train`` (module docstring) as a dict. ``data``: a demo folder
     (default the sample demos); ``window``: ticks per window (default the recipe's);
     ``matmul_n``: the matrix products' size (bfloat16 at most 512 where it is emulated, which
     runs some 200 times slower); ``overrides``: ModelConfig fields of the model timed (as
     ``train --set``; default the recipe's D); ``breakdown``: also where float32's update spends
-    its time (``update_breakdown``)."""
+    its time (``update_breakdown``); ``versus``: ModelConfig fields that make a second model,
+    timed on the float32 path beside the others (its row "float32, FIELD=VALUE,...", its
+    GFLOP/s from its own work)."""
     from zipdpl.checks import check_int
     from zipdpl.data import DemoDataset, find_demos
     from zipdpl.experiment import SAMPLE_DEMOS
@@ -188,21 +195,30 @@ def bench_train(
     flush_denormals()
     torch.set_num_threads(threads)
     dataset = DemoDataset(find_demos(data or SAMPLE_DEMOS))
+    models = {name: (PATHS[name], dict(overrides or {})) for name in paths}
+    if versus:  # a second model on the float32 path, beside the first
+        label = ",".join(f"{k}={v}" for k, v in versus.items())
+        models[f"float32, {label}"] = ({}, {**(overrides or {}), **versus})
     runs, first = {}, {}
-    for name in paths:  # the warm-ups: the first update compiles where the path does
+    for name, (settings, fields) in models.items():  # the warm-ups (the first update compiles)
         tc, model, opt, parts, gen = _setup(
-            variant, PATHS[name], dataset, window=window, overrides=overrides
+            variant, settings, dataset, window=window, overrides=fields
         )
         t_first, terms = _one_update(tc, opt, parts, gen, dataset, batch_size)
         _one_update(tc, opt, parts, gen, dataset, batch_size)
         runs[name] = (tc, opt, parts, gen)
         first[name] = {"first_update_s": round(t_first, 3), "first_terms": terms}
-    times = {name: [] for name in paths}
+    times = {name: [] for name in models}
     for _ in range(repeats):  # interleaved, so that a slower minute of the machine hits all
-        for name in paths:
+        for name in models:
             tc, opt, parts, gen = runs[name]
             times[name].append(_one_update(tc, opt, parts, gen, dataset, batch_size)[0])
-    flops = update_flops(variant, dataset, batch_size, window, overrides)
+    work = {}  # the work of each model (the paths of one model share it), counted once
+    for _, fields in models.values():
+        key = repr(sorted(fields.items()))
+        if key not in work:
+            work[key] = update_flops(variant, dataset, batch_size, window, fields)
+    flops = {name: work[repr(sorted(fields.items()))] for name, (_, fields) in models.items()}
     native = bf16_native()
     rates = {"float32": matmul_rate(torch.float32, threads, matmul_n)}
     rates["bfloat16"] = matmul_rate(
@@ -217,19 +233,20 @@ def bench_train(
         "threads": threads,
         "repeats": repeats,
         "batch": f"{batch_size} windows x {runs[paths[0]][0].window} ticks",
-        "update_gflop": round(flops / 1e9, 2),
+        "update_gflop": round(flops[paths[0]] / 1e9, 2),
         "matmul_gflops": {k: round(v, 1) for k, v in rates.items()},
         "bf16_native": native,
         "baseline": paths[0],
         "paths": {},
     }
-    for name in paths:
+    for name in models:
         med = statistics.median(times[name])
         res["paths"][name] = {
             "update_s": round(med, 4),
             "times_s": [round(t, 4) for t in times[name]],
             "speedup": round(base / med, 3),
-            "gflops": round(flops / med / 1e9, 2),
+            "gflops": round(flops[name] / med / 1e9, 2),
+            "update_gflop": round(flops[name] / 1e9, 2),
             **first[name],
         }
     if breakdown:
@@ -254,15 +271,21 @@ def print_report(r: dict) -> None:
         f"{m['bfloat16']} GFLOP/s "
         f"({'native' if r['bf16_native'] else 'emulated: no AVX512_BF16/AMX'})"
     )
-    print(f"  {'path':18s} {'s/update':>9s} {'speedup':>8s} {'GFLOP/s':>8s} {'first (s)':>10s}")
+    w = max(18, *(len(n) for n in r["paths"]))
+    print(f"  {'path':{w}s} {'s/update':>9s} {'speedup':>8s} {'GFLOP/s':>8s} {'first (s)':>10s}")
     for name, p in r["paths"].items():
         print(
-            f"  {name:18s} {p['update_s']:9.3f} {p['speedup']:7.2f}x {p['gflops']:8.1f} "
+            f"  {name:{w}s} {p['update_s']:9.3f} {p['speedup']:7.2f}x {p['gflops']:8.1f} "
             f"{p['first_update_s']:10.1f}"
         )
     base = r["paths"][r["baseline"]]["first_terms"]
     for name, p in r["paths"].items():
-        diff = max(abs(p["first_terms"][k] - v) / max(abs(v), 1e-12) for k, v in base.items())
+        # another model (--versus): the terms both have; the totals differ where the terms do
+        keys = [k for k in base if k in p["first_terms"]]
+        if len(keys) < len(base) or len(keys) < len(p["first_terms"]):
+            keys.remove("total")
+            print(f"  {name}: {p['update_gflop']} GFLOP forward and backward")
+        diff = max(abs(p["first_terms"][k] - base[k]) / max(abs(base[k]), 1e-12) for k in keys)
         print(f"  first update's loss terms, {name} vs {r['baseline']}: largest relative "
               f"difference {diff:.2e}")  # fmt: skip
     if "breakdown" in r:

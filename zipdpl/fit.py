@@ -112,9 +112,9 @@ def trial_errors(env, policy, seed: int, bag_state: str, hold_frame: bool = Fals
         tactile=stacked("tactile") if use_tactile else None,
         points=stacked("points"),
         predicted_points=stacked("predicted_points"),
-        # not in the paper: the paper's own image and points beside a second head's
-        paper_image=stacked("paper_image") if outs[0].paper_image is not None else None,
-        paper_points=stacked("paper_points") if outs[0].paper_points is not None else None,
+        # not in the paper: a second head's image and points, where the model has them
+        step_image=stacked("step_image") if outs[0].step_image is not None else None,
+        step_points=stacked("step_points") if outs[0].step_points is not None else None,
     )
     image = torch.stack(seen["image"])[None]  # (1, T, 3, H, W)
     tactile = torch.stack(seen["tactile"])[None] if use_tactile else None

@@ -157,9 +157,7 @@ def combined_loss(
     if not (alpha >= 0 and alpha < float("inf")):
         raise ValueError(f"alpha: expected a finite number >= 0, got {alpha!r}")
 
-    # the paper's image and points: the paper's decoder's and head's, where a second head predicts
-    paper_image = out.image if getattr(out, "paper_image", None) is None else out.paper_image
-    g_i = image_loss(paper_image[:, :-1], image[:, 1:])
+    g_i = image_loss(out.image[:, :-1], image[:, 1:])
     g_p = None
     if out.tactile is not None:
         if tactile is None:
@@ -180,18 +178,15 @@ def combined_loss(
         g_a = smt_joint_loss(out.joint_logits[:, :-1], target)
     else:
         g_a = joint_mse_loss(out.joint_code[:, :-1], code)
-    paper_points = getattr(out, "paper_points", None)
-    if paper_points is None:
-        paper_points = out.predicted_points
-    g_f = point_loss(paper_points[:, :-1], out.points[:, 1:])
+    g_f = point_loss(out.predicted_points[:, :-1], out.points[:, 1:])
 
     # not in the paper: the second heads (points_step_head, image_step_head), each on inputs
     # without their gradient, against targets without theirs
     g_f_step = g_i_step = None
-    if getattr(out, "paper_points", None) is not None:
-        g_f_step = point_loss(out.predicted_points[:, :-1], out.points[:, 1:].detach())
-    if getattr(out, "paper_image", None) is not None:
-        g_i_step = image_loss(out.image[:, :-1], image[:, 1:])
+    if getattr(out, "step_points", None) is not None:
+        g_f_step = point_loss(out.step_points[:, :-1], out.points[:, 1:].detach())
+    if getattr(out, "step_image", None) is not None:
+        g_i_step = image_loss(out.step_image[:, :-1], image[:, 1:])
 
     terms = LossTerms(g_i, g_p, g_a, g_f, None, g_f_step, g_i_step)
     return weigh(terms, alpha, joints_weight, image_weight, tactile_weight)

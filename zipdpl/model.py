@@ -38,10 +38,11 @@ from zipdpl.tactile import CHANNELS, COLS, ROWS, make_tactile_decoder, make_tact
 @dataclass(frozen=True)
 class ModelConfig:
     """Sizes and switches of ``DeepPredictiveModel``; defaults are model D as this project trains
-    it: the paper's model D with its joints predicted as a step (``joint_output``), eight
-    attention points (``num_points``), the change of the reading beside the reading
-    (``tactile_output``) and the attention maps' weight on a 2 x 2 grid beside the points
-    (``map_grid``). The paper's own form is ``ModelConfig(**PAPER_FORM)``, named
+    it: the paper's model D with its joints predicted as a step (``joint_output``), eight attention
+    points (``num_points``), the change of the reading beside the reading (``tactile_output``), the
+    attention maps' weight on a 2 x 2 grid beside the points (``map_grid``), and second heads that
+    predict the points' motion and the image's change (``points_step_head``, ``image_step_head``).
+    The paper's own form is ``ModelConfig(**PAPER_FORM)``, named
     "D+joint_output=angle+map_grid=0+num_points=4+..." (its fields one by one: ``PAPER_FORM``)."""
 
     image_size: int = 64
@@ -128,25 +129,25 @@ class ModelConfig:
     """With points_output="step": the width of the motion the head can express, in image units:
     1 covers +-0.5, the largest jumps of a trained model's points between ticks (an earlier
     shipped D's on nine demos: 0.69 of the image at most, 0.04 at the 99th percentile)."""
-    points_step_head: bool = False
-    """Not in the paper; with points_output="points": a second points head, on the LSTM's output
-    without its gradient, predicts the points' motion from the encoder's present points,
-    f^_{t+1} = f_t + points_step_range x (sigmoid(y) - 0.5), against the encoder's next points
-    without their gradient (``losses.combined_loss``: g_f,step). It is the prediction
-    (``ModelOutput.predicted_points``); the heatmaps stay at the paper's head's points
-    (``ModelOutput.paper_points``), and the shared layers learn exactly as without it. The
-    paper's points do two things at once, the image's heatmaps and the prediction of where the
-    attention goes, and the image term pulls them toward where the decoder draws best, so they
-    err 6-9x copying the present points (docs/research-log.md, "The predictions from heads of
-    their own")."""
-    image_step_head: bool = False
-    """Not in the paper: a second image decoder (the paper's two transposed convolutions), on
-    the paper's decoder's input and the feature maps as they are, both without their gradient,
-    predicts the change of the image from the present frame: i^_{t+1} = clip(i_t + 2 sigmoid(y)
-    - 1, 0, 1), its last layer zero at the start (copying the frame). It is the prediction
-    (``ModelOutput.image``); the paper's decoder's image stays in the loss as the paper has it
-    (``ModelOutput.paper_image``), and the shared layers learn exactly as without it (the same
-    reason and entry as ``points_step_head``)."""
+    points_step_head: bool = True
+    """Not in the paper (the recipe); with points_output="points": a second points head, on the
+    LSTM's output without its gradient, predicts the points' motion from the encoder's present
+    points, f^_{t+1} = f_t + points_step_range x (sigmoid(y) - 0.5), against the encoder's next
+    points without their gradient (``losses.combined_loss``: g_f,step). Its points are the
+    prediction that ``python -m zipdpl fit`` measures (``ModelOutput.step_points``); the paper's
+    head's (``predicted_points``) keep their place in the heatmaps and in g_f, and the shared layers
+    learn exactly as without it. The paper's points do two things at once, the image's heatmaps and
+    the prediction of where the attention goes, and the image term pulls them toward where the
+    decoder draws best, so they err 6-9x copying the present points (docs/research-log.md, "The
+    predictions from heads of their own")."""
+    image_step_head: bool = True
+    """Not in the paper (the recipe): a second image decoder (the paper's two transposed
+    convolutions), on the paper's decoder's input and the feature maps as they are, both without
+    their gradient, predicts the change of the image from the present frame: i^_{t+1} = clip(i_t + 2
+    sigmoid(y) - 1, 0, 1), its last layer zero at the start (copying the frame). Its image is the
+    prediction that ``python -m zipdpl fit`` measures (``ModelOutput.step_image``); the paper's
+    decoder's (``image``) stays in g_i as the paper has it, and the shared layers learn exactly as
+    without it (the same reason and entry as ``points_step_head``)."""
     use_smt: bool = True
     """Predict joints through the softmax transformation (else as values with an MSE loss)."""
     bins: int = 1000
@@ -240,7 +241,8 @@ class ModelConfig:
         if self.points_step_head and self.points_output != "points":
             raise ValueError(
                 "points_step_head: the second head predicts the motion beside the paper's points; "
-                f"expected points_output='points', got {self.points_output!r}"
+                f"expected points_output='points', got {self.points_output!r} (pass "
+                "points_step_head=False with it)"
             )
         if self.tactile_reading_head and not (self.use_tactile and self.tactile_output == "step"):
             raise ValueError(
@@ -302,8 +304,16 @@ PAPER_TACTILE = dict(
 )
 """The paper's tactile decoder: the reading at t+1 itself, one decoder (what a model without
 tactility has too, where the three fields mean nothing)."""
-PAPER_FORM = dict(joint_output="angle", num_points=4, map_grid=0, **PAPER_TACTILE)
+PAPER_HEADS = dict(points_step_head=False, image_step_head=False)
+"""The paper's prediction heads alone: without the second heads of the points' motion and the
+image's change."""
+PAPER_FORM = dict(joint_output="angle", num_points=4, map_grid=0, **PAPER_TACTILE, **PAPER_HEADS)
 """The fields in which this project's recipe departs from the paper's model (``ModelConfig``)."""
+UNNAMED = tuple(PAPER_HEADS)
+"""Fields that ``model_name`` leaves out: each adds a prediction from the shared layers without
+their gradient, so a run with or without it trains the same model bit for bit and acts alike
+(tests/test_train.py); the committed A-E of before the second heads keep their names. A
+checkpoint's config says which heads it has."""
 
 # The paper's Evaluation, models (A)-(E), each with the recipe's fields of ``ModelConfig``'s
 # defaults (the tactile decoder's where it has tactility).
@@ -317,12 +327,12 @@ VARIANTS: dict[str, ModelConfig] = {
 
 
 def nearest_variant(cfg: "ModelConfig | str") -> tuple[str, dict]:
-    """A model given as "A".."E" or as a ``ModelConfig`` -> (the nearest of the paper's models,
-    the fields ``cfg`` changes in it). The paper's models are told apart by SMT and tactility
-    (``use_smt``, ``use_tactile``): the nearest is one with the same two, with the fewest
-    differing fields (ties go to D, then A-E). So ``ModelConfig(num_points=4)`` is ("D",
-    {"num_points": 4}) and the paper's form of D, ``ModelConfig(**PAPER_FORM)``, is D with the
-    fields of ``PAPER_FORM``."""
+    """A model given as "A".."E" or as a ``ModelConfig`` -> (the nearest of the paper's models, the
+    fields ``cfg`` changes in it). The paper's models are told apart by SMT and tactility
+    (``use_smt``, ``use_tactile``): the nearest is one with the same two, with the fewest differing
+    fields (ties go to D, then A-E), the fields of ``UNNAMED`` left out. So
+    ``ModelConfig(num_points=4)`` is ("D", {"num_points": 4}) and the paper's form of D,
+    ``ModelConfig(**PAPER_FORM)``, is D with the fields of ``PAPER_FORM``."""
     if isinstance(cfg, str):
         get_variant(cfg)  # checks the name
         return cfg, {}
@@ -333,7 +343,7 @@ def nearest_variant(cfg: "ModelConfig | str") -> tuple[str, dict]:
         v = VARIANTS[name]
         if (v.use_smt, v.use_tactile) != (cfg.use_smt, cfg.use_tactile):
             continue
-        diff = cfg.differences(v)
+        diff = {k: x for k, x in cfg.differences(v).items() if k not in UNNAMED}
         if best is None or len(diff) < len(best[1]):
             best = (name, diff)
     return best
@@ -360,7 +370,7 @@ class ModelOutput:
     """Predictions for t+1 from inputs at t. Shapes for ``forward``; ``step`` drops the T axis."""
 
     image: torch.Tensor
-    """(B, T, 3, H, W) predicted image at t+1, in [0, 1]."""
+    """(B, T, 3, H, W) predicted image at t+1, in [0, 1]: the paper's decoder's (g_i's)."""
     tactile: torch.Tensor | None
     """(B, T, 6, 4, 4) predicted tactility at t+1, in [0, 1]; None without tactility."""
     joints: torch.Tensor
@@ -377,25 +387,37 @@ class ModelOutput:
     points: torch.Tensor
     """(B, T, K, 2) attention points of the encoder at t, (x, y) in image units."""
     predicted_points: torch.Tensor
-    """(B, T, K, 2) predicted attention points for t+1."""
+    """(B, T, K, 2) predicted attention points for t+1: the paper's points head's, where the
+    image's heatmaps are drawn (g_f's)."""
     state: tuple
     """The LSTM state (h, c), each (1, B, hidden), after the last step."""
     tactile_reading: torch.Tensor | None = None
     """(B, T, 6, 4, 4) with ``ModelConfig.tactile_reading_head`` (not in the paper): the second
     decoder's reading at t+1, in [0, 1], a training target only; else None."""
-    paper_points: torch.Tensor | None = None
-    """(B, T, K, 2) with ``ModelConfig.points_step_head`` (not in the paper): the paper's points
-    head's points for t+1, where the image's heatmaps are drawn (without the head they are
-    ``predicted_points``); else None."""
-    paper_image: torch.Tensor | None = None
-    """(B, T, 3, H, W) with ``ModelConfig.image_step_head`` (not in the paper): the paper's
-    decoder's image at t+1, in [0, 1] (without the head it is ``image``); else None."""
+    step_points: torch.Tensor | None = None
+    """(B, T, K, 2) with ``ModelConfig.points_step_head`` (not in the paper): the attention points
+    for t+1 as the second head predicts them, the encoder's present points plus their motion;
+    else None. Where it is, it is the model's prediction of the points (``prediction``)."""
+    step_image: torch.Tensor | None = None
+    """(B, T, 3, H, W) with ``ModelConfig.image_step_head`` (not in the paper): the image at t+1 as
+    the second decoder predicts it, the present frame plus its change, in [0, 1]; else None.
+    Where it is, it is the model's prediction of the image (``prediction``)."""
 
     #: the fields with a time axis (``step`` drops it; zipdpl/bench.py stacks steps along it)
     PER_TICK = (
         "image", "tactile", "joints", "joint_logits", "joint_code", "step_origin", "points",
-        "predicted_points", "tactile_reading", "paper_points", "paper_image",
+        "predicted_points", "tactile_reading", "step_points", "step_image",
     )  # fmt: skip
+
+    def prediction(self, name: str) -> torch.Tensor:
+        """The model's prediction of the image ("image") or of the attention points ("points"):
+        the second head's where the model has one (``step_image``, ``step_points``), else the
+        paper's (``image``, ``predicted_points``)."""
+        paper, step = {
+            "image": ("image", "step_image"),
+            "points": ("predicted_points", "step_points"),
+        }[name]
+        return getattr(self, paper) if getattr(self, step) is None else getattr(self, step)
 
 
 def image_cnn(cfg: ModelConfig, out_channels: int) -> tuple:
@@ -425,8 +447,11 @@ class DeepPredictiveModel(nn.Module):
         # --- image feature extraction + attention point extraction (paper: CNN + soft argmax) ---
         # One convolution gives both the K attention maps (for soft argmax) and the K image
         # feature maps (weighted by heatmaps for the image prediction): (N, 2K, 16, 16).
-        conv1, conv2, self.maps = image_cnn(cfg, 2 * k)
+        conv1, conv2, maps = image_cnn(cfg, 2 * k)
+        # plumbing: the trunk registered before the maps, the order of the parameters that the
+        # optimizer states of runs hold
         self.trunk = nn.Sequential(conv1, nn.ReLU(inplace=True), conv2, nn.ReLU(inplace=True))
+        self.maps = maps
         self.soft_argmax = SpatialSoftArgmax(
             cfg.temperature,
             image_size=(cfg.image_size, cfg.image_size),
@@ -633,13 +658,11 @@ class DeepPredictiveModel(nn.Module):
         if cfg.points_output == "step":  # not in the paper: the motion from the present points
             here = points.reshape(b, t, k, 2).detach()  # f_t, the step's start
             predicted_points = here + cfg.points_step_range * (predicted_points - 0.5)
-        paper_points = None
+        step_points = None
         if cfg.points_step_head:  # not in the paper: the motion, from h without its gradient
-            paper_points = predicted_points  # the paper's head's: the heatmaps' (B, T, K, 2)
             here = points.reshape(b, t, k, 2).detach()  # f_t, the step's start
             y = torch.sigmoid(self.points_step(h.detach())).reshape(b, t, k, 2)
-            predicted_points = here + cfg.points_step_range * (y - 0.5)  # (B, T, K, 2)
-        heatmap_points = predicted_points if paper_points is None else paper_points
+            step_points = here + cfg.points_step_range * (y - 0.5)  # (B, T, K, 2)
         pred_tactile = reading = None
         if cfg.use_tactile:
             z = torch.tanh(self.tactile_head(h)).reshape(n, -1)  # (N, D_p)
@@ -652,7 +675,7 @@ class DeepPredictiveModel(nn.Module):
 
         # Image prediction: heatmaps of the predicted points weight the encoder's feature maps.
         if cfg.heatmap_weighting:
-            maps = heatmap(heatmap_points.reshape(n, k, 2), self.feature_size, cfg.heatmap_width)
+            maps = heatmap(predicted_points.reshape(n, k, 2), self.feature_size, cfg.heatmap_width)
             weighted = features * maps  # (N, K, 16, 16)
             # not in the paper (decoder_features): the maps as they are beside: (N, 2K, 16, 16),
             # without their gradient with decoder_features_detached
@@ -671,7 +694,7 @@ class DeepPredictiveModel(nn.Module):
         features = features.contiguous(memory_format=torch.channels_last)
         pred_image = self.image_decoder(features).contiguous()  # (N, 3, H, W)
         pred_image = pred_image.reshape(b, t, 3, s, s)  # (B, T, 3, H, W)
-        paper_image = None
+        step_image = None
         if cfg.image_step_head:  # not in the paper: the change, from inputs without gradient
             if image is None:
                 raise ValueError(
@@ -681,9 +704,8 @@ class DeepPredictiveModel(nn.Module):
             step_in = torch.cat([features.detach(), maps_as_they_are.detach()], 1)
             step_in = step_in.contiguous(memory_format=torch.channels_last)  # (N, C + K, 16, 16)
             y = self.image_step_decoder(step_in).contiguous().reshape(b, t, 3, s, s)
-            paper_image = pred_image
-            change = 2 * torch.sigmoid(y) - 1  # in (-1, 1); exactly 0 where y is
-            pred_image = (image + change).clamp(0.0, 1.0)  # (B, T, 3, H, W)
+            change = 2 * torch.sigmoid(y) - 1  # in (-1, 1); exactly 0 where y is 0
+            step_image = (image + change).clamp(0.0, 1.0)  # (B, T, 3, H, W)
         # A note on layouts (plumbing): the convolutions run on channels-last tensors, everything
         # else on the default layout. Each switch is an explicit .contiguous(...), whose backward
         # converts the gradient too, so that no convolution meets a gradient in the other layout
@@ -701,8 +723,8 @@ class DeepPredictiveModel(nn.Module):
             predicted_points=predicted_points,
             state=state,
             tactile_reading=reading,
-            paper_points=paper_points,
-            paper_image=paper_image,
+            step_points=step_points,
+            step_image=step_image,
         )
 
     def joints_from_code(self, code, joints):

@@ -164,10 +164,12 @@ class Policy:
             self.history.append(
                 {
                     "points": out.points[0].numpy().copy(),  # (K, 2) current, image units
-                    "predicted_points": out.predicted_points[0].numpy().copy(),  # (K, 2), t+1
-                    "predicted_image": (out.image[0].permute(1, 2, 0).numpy() * 255)
-                    .round()
-                    .astype(np.uint8),  # (H, W, 3), t+1
+                    # the model's predictions: a second head's where it has one
+                    "predicted_points": out.prediction("points")[0].numpy().copy(),  # (K, 2)
+                    "predicted_image": _uint8(out.prediction("image")[0]),  # (H, W, 3), t+1
+                    # the paper's points head and image decoder (the same without second heads)
+                    "paper_points": out.predicted_points[0].numpy().copy(),  # (K, 2), t+1
+                    "paper_image": _uint8(out.image[0]),  # (H, W, 3), t+1
                     "predicted_tactile": None
                     if out.tactile is None
                     else b.unscale_tactile(out.tactile[0]).numpy(),  # (2, 4, 4, 3) N, t+1
@@ -202,3 +204,8 @@ def check_finite_outputs(model: DeepPredictiveModel, source="checkpoint"):
     tensors = [v for v in vars(out).values() if isinstance(v, torch.Tensor)]
     if not all(bool(torch.isfinite(v).all()) for v in tensors):
         raise ValueError(_not_finite(source, model, "a mid-range observation"))
+
+
+def _uint8(image) -> np.ndarray:
+    """A predicted image (3, H, W) in [0, 1] -> (H, W, 3) uint8, for the history's figures."""
+    return (image.permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)

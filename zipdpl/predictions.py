@@ -13,8 +13,8 @@ predictions a model must beat to predict at all:
   points at t+1, in pixels of the camera image, beside copying the present points.
 
 Where a second head predicts (``ModelConfig.image_step_head``, ``points_step_head``; not in the
-paper), the prediction is its, and the paper's decoder's image and head's points are measured
-beside, as ``paper_image`` and ``paper_points``.
+paper), the prediction is its (``ModelOutput.step_image``, ``step_points``), and the paper's
+decoder's image and head's points are measured beside, as ``paper_image`` and ``paper_points``.
 
 Copying and the mean are oracles of a kind: the mean frame is computed from the very frames it
 is compared with. A model that errs more than a constant picture has not learnt to predict
@@ -71,10 +71,13 @@ def prediction_errors(out, image, tactile, tactile_span, lengths=None) -> dict:
         m = mask.reshape(b, t - 1, *([1] * (x.dim() - 2)))
         return (x[:, 1:] * m).sum(1, keepdim=True) / pairs.reshape(b, *([1] * (x.dim() - 1)))
 
+    # not in the paper: a second head's image and points, where the model has them
+    step_image, step_points = getattr(out, "step_image", None), getattr(out, "step_points", None)
     res = {"pairs": pairs.long()}
     target = target_image = image[:, 1:].float()
+    predicted = out.image if step_image is None else step_image
     res["image"] = {
-        "model": mean_over_pairs((out.image[:, :-1] - target).abs()) * 255,
+        "model": mean_over_pairs((predicted[:, :-1] - target).abs()) * 255,
         "copy": mean_over_pairs((image[:, :-1] - target).abs()) * 255,
         "mean": mean_over_pairs((constant(image) - target).abs()) * 255,
     }
@@ -88,16 +91,17 @@ def prediction_errors(out, image, tactile, tactile_span, lengths=None) -> dict:
         }
     px = image.shape[-1]  # points are in image units: x 64 for pixels
     nxt = out.points[:, 1:]  # (B, T-1, K, 2) the encoder's points at t+1
+    predicted = out.predicted_points if step_points is None else step_points
     res["points"] = {
-        "model": mean_over_pairs((out.predicted_points[:, :-1] - nxt).norm(dim=-1) * px),
+        "model": mean_over_pairs((predicted[:, :-1] - nxt).norm(dim=-1) * px),
         "copy": mean_over_pairs((out.points[:, :-1] - nxt).norm(dim=-1) * px),
     }
-    # not in the paper: with a second head the paper's own, measured beside
-    if getattr(out, "paper_image", None) is not None:
-        err = mean_over_pairs((out.paper_image[:, :-1] - target_image).abs()) * 255
+    # with a second head, the paper's own beside it
+    if step_image is not None:
+        err = mean_over_pairs((out.image[:, :-1] - target_image).abs()) * 255
         res["paper_image"] = {**res["image"], "model": err}
-    if getattr(out, "paper_points", None) is not None:
-        err = mean_over_pairs((out.paper_points[:, :-1] - nxt).norm(dim=-1) * px)
+    if step_points is not None:
+        err = mean_over_pairs((out.predicted_points[:, :-1] - nxt).norm(dim=-1) * px)
         res["paper_points"] = {**res["points"], "model": err}
     return res
 

@@ -527,6 +527,7 @@ def _resume(resume, ckpt_path, log_path, record, model, opt, gen, tc) -> tuple:
         model.load_state_dict(ckpt.get("weights_in_training", ckpt["model"]))
         try:
             opt.load_state_dict(ckpt["optimizer"])
+            _check_optimizer_shapes(opt)
             gen.set_state(ckpt["rng"])
             torch.set_rng_state(ckpt["torch_rng"])
         except (RuntimeError, ValueError, TypeError, KeyError) as e:
@@ -717,6 +718,21 @@ def next_step_joint_error(model, dataset: DemoDataset, forward=None) -> dict:
 
 
 # ---- the loss log and its plot (plumbing) ------------------------------------------------------
+
+
+def _check_optimizer_shapes(opt) -> None:
+    """Refuse an optimizer state whose moments do not fit the parameters they are mapped to:
+    torch maps a saved state to the parameters by their order alone, so a state saved with the
+    parameters in another order would fail (or worse) at the first step."""
+    for group in opt.param_groups:
+        for i, p in enumerate(group["params"]):
+            for name, v in opt.state.get(p, {}).items():
+                if torch.is_tensor(v) and v.dim() and v.shape != p.shape:
+                    raise ValueError(
+                        f"its Adam state's {name!r} for parameter {i} has shape "
+                        f"{tuple(v.shape)}, the parameter {tuple(p.shape)} (saved with the "
+                        "parameters in another order)"
+                    )
 
 
 def _jsonable(d: dict) -> dict:

@@ -26,6 +26,10 @@ from zipdpl.exercises import CheckFailed, run_check
 CASES = [(15, 30), (28, 30), (0, 30), (30, 30), (1, 1), (3, 10), (7, 90)]
 
 
+#: the model's outputs two configs must agree in to be the same model in effect
+OUTPUTS = ("image", "tactile", "joints", "points", "predicted_points", "step_points", "step_image")
+
+
 def _se(k: int, n: int) -> tuple[float, float]:
     p = k / n
     return p, math.sqrt(p * (1 - p) / n)
@@ -101,7 +105,7 @@ def _behaves_as(cfg):
         same = all(
             (getattr(o, f) is None) == (getattr(out, f) is None)
             and (getattr(o, f) is None or torch.equal(getattr(o, f), getattr(out, f)))
-            for f in ("image", "tactile", "joints", "points", "predicted_points")
+            for f in OUTPUTS
         )
         if same and torch.equal(l.total, loss.total):
             return name

@@ -240,11 +240,11 @@ def _total_loss_cases():
 
     import torch
 
-    from zipdpl.model import PAPER_TACTILE, VARIANTS, DeepPredictiveModel
+    from zipdpl.model import PAPER_HEADS, PAPER_TACTILE, VARIANTS, DeepPredictiveModel
 
     cases = []
     for name in ("D", "A"):
-        paper = dict(joint_output="angle", **PAPER_TACTILE)
+        paper = dict(joint_output="angle", **PAPER_TACTILE, **PAPER_HEADS)
         cfg = dataclasses.replace(VARIANTS[name], **paper, bins=50, hidden=16)
         torch.manual_seed(8)
         model = DeepPredictiveModel(cfg).eval()

@@ -113,7 +113,7 @@ def _check_image_decoding(fn, model):
     with torch.no_grad():
         x, points, features = m.encode(image, tactile, joints)
         h, state = m.lstm(x)
-        out = m.decode(h, state, points, features, joints, tactile)
+        out = m.decode(h, state, points, features, joints, tactile, image)
     want = out.image.reshape(b * t, 3, cfg.image_size, cfg.image_size)
     predicted = out.predicted_points.reshape(b * t, k, 2)
     with torch.no_grad():

@@ -59,7 +59,7 @@ def forward_with_feedback(
         prediction = model.joints_from_code(code, ji)  # (B, 1, M): the joints for i + 1
     h = torch.cat(hs, dim=1)  # (B, T, hidden)
     fed = torch.cat(inputs, dim=1)  # (B, T, M): the joint inputs the LSTM took (steps start there)
-    return model.decode(h, state, points, features, fed, tactile)
+    return model.decode(h, state, points, features, fed, tactile, image)
 
 
 def feedback_hooks(feedback: float) -> Hooks:
