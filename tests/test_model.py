@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from tiny import B, T
+from tiny import B, T, lstm_by_hand, sigmoid_layer
 from tiny import model_inputs as inputs
 
 from zipdpl.model import (
@@ -665,15 +665,8 @@ def test_the_points_step_output_is_the_present_points_plus_the_decoded_motion(va
         model = DeepPredictiveModel(cfg).eval()
         image, tactile, joints = inputs(cfg, seed=3)
         tac = tactile if cfg.use_tactile else None
-        with torch.no_grad():
-            out = model(image, tac, joints)
-            x, points, _ = model.encode(image, tac, joints)
-            h, _ = model.lstm(x)
-        k = cfg.num_points
-        w, bias = (v.detach().numpy().astype(np.float64) for v in model.points_head.parameters())
-        y = 1 / (1 + np.exp(-(h.numpy().astype(np.float64) @ w.T + bias)))  # (B, T, 2K)
-        y = y.reshape(B, T, k, 2)
-        f = points.numpy().astype(np.float64).reshape(B, T, k, 2)
+        out, f, h = lstm_by_hand(model, image, tac, joints)  # f: (B, T, K, 2)
+        y = sigmoid_layer(model.points_head, h).reshape(f.shape)  # (B, T, K, 2)
         want = f + rng * (y - 0.5) if output == "step" else y
         np.testing.assert_allclose(out.predicted_points.numpy(), want, atol=1e-6, rtol=0)
         last = None

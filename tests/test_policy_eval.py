@@ -83,6 +83,22 @@ def test_act_is_the_models_step_scaled_back(ckpts, env, variant):
     assert policy.history == [] and policy.state is None
 
 
+def test_a_policy_without_predictions_acts_alike(ckpts, env):
+    """``Policy(predict=False)``, as the evaluation's workers run it: the same actions, tick by
+    tick, without the image's, tactility's and points' predictions and without a history."""
+    ckpt = load_checkpoint(ckpts["D"])
+    full = Policy.from_checkpoint(ckpt, warmup_ticks=0)
+    lean = Policy.from_checkpoint(ckpt, warmup_ticks=0, predict=False)
+    obs, _ = env.reset(seed=3)
+    for _ in range(4):
+        a, b = full.act(obs), lean.act(obs)
+        np.testing.assert_array_equal(a, b)
+        obs, _, terminated, *_ = env.step(a)
+        if terminated:
+            break
+    assert lean.history == [] and lean.output.image is None and full.output.image is not None
+
+
 def test_bad_observation(ckpts):
     policy = Policy.from_checkpoint(ckpts["D"])
     with pytest.raises(ValueError, match="missing 'tactile'"):

@@ -14,7 +14,7 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
-from tiny import B, T
+from tiny import T, lstm_by_hand, sigmoid_layer
 from tiny import model_inputs as inputs
 
 from zipdpl.losses import combined_loss
@@ -74,21 +74,12 @@ def test_the_points_motion_is_the_present_points_plus_the_decoded_step():
     cfg = small(points_step_head=True, points_step_range=0.4)
     model = DeepPredictiveModel(cfg).eval()
     image, tactile, joints = inputs(cfg, seed=3)
-    with torch.no_grad():
-        out = model(image, tactile, joints)
-        x, points, _ = model.encode(image, tactile, joints)
-        h, _ = model.lstm(x)
-    w, bias = (v.detach().numpy().astype(np.float64) for v in model.points_step.parameters())
-    y = 1 / (1 + np.exp(-(h.numpy().astype(np.float64) @ w.T + bias)))  # (B, T, 2K)
-    f = points.numpy().astype(np.float64).reshape(B, T, cfg.num_points, 2)
-    want = f + 0.4 * (y.reshape(B, T, cfg.num_points, 2) - 0.5)
+    out, f, h = lstm_by_hand(model, image, tactile, joints)  # f: (B, T, K, 2)
+    want = f + 0.4 * (sigmoid_layer(model.points_step, h).reshape(f.shape) - 0.5)
     np.testing.assert_allclose(out.step_points.numpy(), want, atol=1e-6, rtol=0)
     # the paper's head is the paper's: sigmoid of its own layer
-    w, bias = (v.detach().numpy().astype(np.float64) for v in model.points_head.parameters())
-    y = 1 / (1 + np.exp(-(h.numpy().astype(np.float64) @ w.T + bias)))
-    np.testing.assert_allclose(
-        out.predicted_points.numpy(), y.reshape(B, T, cfg.num_points, 2), atol=1e-6, rtol=0
-    )
+    want = sigmoid_layer(model.points_head, h).reshape(f.shape)
+    np.testing.assert_allclose(out.predicted_points.numpy(), want, atol=1e-6, rtol=0)
     last = None
     for t in range(T):
         last = model.step(image[:, t], tactile[:, t], joints[:, t], last and last.state)
@@ -204,3 +195,27 @@ def test_the_fit_measures_the_papers_image_and_points_beside_the_heads():
 def test_the_points_head_beside_the_points_motion_is_refused():
     with pytest.raises(ValueError, match="points_step_head: .* expected points_output='points'"):
         ModelConfig(points_step_head=True, points_output="step")
+
+
+@pytest.mark.parametrize("variant", "AD")
+def test_a_controllers_step_computes_the_same_joints_without_the_predictions(variant):
+    """``step(..., predict=False)``: the joints, their code, the attention points and the state
+    of every tick bit for bit as with the predictions, which are None (the recipe's model, the
+    heads too)."""
+    torch.manual_seed(0)
+    cfg = dataclasses.replace(VARIANTS[variant], bins=50, hidden=16)
+    model = DeepPredictiveModel(cfg).eval()
+    image, tactile, joints = inputs(cfg, seed=7)
+    tac = tactile if cfg.use_tactile else None
+    full = lean = None
+    with torch.no_grad():
+        for t in range(T):
+            tt = None if tac is None else tac[:, t]
+            full = model.step(image[:, t], tt, joints[:, t], full and full.state)
+            lean = model.step(image[:, t], tt, joints[:, t], lean and lean.state, predict=False)
+            for name in ("joints", "joint_code", "points"):
+                assert torch.equal(getattr(full, name), getattr(lean, name)), name
+            assert all(torch.equal(a, b) for a, b in zip(full.state, lean.state, strict=True))
+    assert full.step_image is not None
+    for name in ("image", "tactile", "predicted_points", "step_points", "step_image"):
+        assert getattr(lean, name) is None, name

@@ -72,6 +72,28 @@ def assert_resume_is_exact(whole: Path, tc, at: int, hooks=None):
 B, T = 2, 5  # batch and sequence length of the model tests' random inputs
 
 
+def lstm_by_hand(model, image, tactile, joints):
+    """``model``'s forward outputs beside its encoder's attention points (B, T, K, 2) and the
+    LSTM's output h (B, T, hidden), the two run apart; both float64 numpy, no gradient."""
+    import numpy as np
+    import torch
+
+    with torch.no_grad():
+        out = model(image, tactile, joints)
+        x, points, _ = model.encode(image, tactile, joints)
+        h, _ = model.lstm(x)
+    b, t = joints.shape[:2]
+    return out, points.numpy().astype(np.float64).reshape(b, t, -1, 2), h.numpy().astype(np.float64)
+
+
+def sigmoid_layer(layer, h):
+    """sigmoid(W h + b) of a ``torch.nn.Linear`` in float64 numpy: h (..., in) -> (..., out)."""
+    import numpy as np
+
+    w, bias = (v.detach().numpy().astype(np.float64) for v in layer.parameters())
+    return 1 / (1 + np.exp(-(h @ w.T + bias)))
+
+
 def model_inputs(cfg, b=B, t=T, seed=0):
     """Random (image, tactile, joints) sequences in [0, 1] for a model of ``cfg``, from ``seed``."""
     import torch

@@ -213,12 +213,10 @@ def bench_train(
         for name in models:
             tc, opt, parts, gen = runs[name]
             times[name].append(_one_update(tc, opt, parts, gen, dataset, batch_size)[0])
-    work = {}  # the work of each model (the paths of one model share it), counted once
-    for _, fields in models.values():
-        key = repr(sorted(fields.items()))
-        if key not in work:
-            work[key] = update_flops(variant, dataset, batch_size, window, fields)
-    flops = {name: work[repr(sorted(fields.items()))] for name, (_, fields) in models.items()}
+    # the work of each model, counted once: the paths share the first's
+    flops = dict.fromkeys(paths, update_flops(variant, dataset, batch_size, window, overrides))
+    for name in set(models) - set(paths):  # the second model (versus)
+        flops[name] = update_flops(variant, dataset, batch_size, window, models[name][1])
     native = bf16_native()
     rates = {"float32": matmul_rate(torch.float32, threads, matmul_n)}
     rates["bfloat16"] = matmul_rate(

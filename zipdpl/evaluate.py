@@ -90,6 +90,7 @@ def _init_worker(source, command_offset, max_ticks, warmup_ticks, policy_wrapper
             use_command_offset=command_offset,
             keep_history=False,
             warmup_ticks=warmup_ticks,
+            predict=False,  # the closed loop acts on the joints alone
         )
         _worker["policy"] = policy if policy_wrapper is None else policy_wrapper(policy)
     _worker["env"] = UnzipEnv()

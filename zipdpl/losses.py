@@ -183,9 +183,9 @@ def combined_loss(
     # not in the paper: the second heads (points_step_head, image_step_head), each on inputs
     # without their gradient, against targets without theirs
     g_f_step = g_i_step = None
-    if getattr(out, "step_points", None) is not None:
+    if out.step_points is not None:
         g_f_step = point_loss(out.step_points[:, :-1], out.points[:, 1:].detach())
-    if getattr(out, "step_image", None) is not None:
+    if out.step_image is not None:
         g_i_step = image_loss(out.step_image[:, :-1], image[:, 1:])
 
     terms = LossTerms(g_i, g_p, g_a, g_f, None, g_f_step, g_i_step)

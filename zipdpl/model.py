@@ -578,15 +578,17 @@ class DeepPredictiveModel(nn.Module):
         b, t = self.check_inputs(image, tactile, joints, sequence=True)
         return self._run(image, tactile, joints, state, b, t)
 
-    def step(self, image, tactile, joints, state=None) -> ModelOutput:
+    def step(self, image, tactile, joints, state=None, predict: bool = True) -> ModelOutput:
         """One time step: image (B,3,H,W), tactile (B,6,4,4) or None, joints (B,M); carried state.
 
         Returns the same fields as ``forward`` without the T axis; pass ``out.state`` back in
-        (``state=None`` starts from a zero state).
+        (``state=None`` starts from a zero state). ``predict=False``: the joints, the attention
+        points and the state alone, the image's, tactility's and points' predictions None (what
+        a controller acts on, without the decoders' work; the same joints and state).
         """
         b, _ = self.check_inputs(image, tactile, joints, sequence=False)
         tactile = tactile.unsqueeze(1) if tactile is not None else None
-        out = self._run(image.unsqueeze(1), tactile, joints.unsqueeze(1), state, b, 1)
+        out = self._run(image.unsqueeze(1), tactile, joints.unsqueeze(1), state, b, 1, predict)
         for f in ModelOutput.PER_TICK:
             v = getattr(out, f)
             setattr(out, f, None if v is None else v.squeeze(1))
@@ -602,13 +604,13 @@ class DeepPredictiveModel(nn.Module):
         # .contiguous(): default layout from here to the decoder (see the note on layouts below).
         return maps.contiguous()
 
-    def _run(self, image, tactile, joints, state, b, t) -> ModelOutput:
+    def _run(self, image, tactile, joints, state, b, t, predict=True) -> ModelOutput:
         x, points, features = self.encode(image, tactile, joints)
         # plumbing: the LSTM in float32 under bfloat16 autocast too (oneDNN has no bfloat16 LSTM
         # on CPUs without native bfloat16; TrainConfig.precision); a no-op otherwise
         with torch.autocast(x.device.type, enabled=False):
             h, state = self.lstm(x.float(), state)  # h: (B, T, hidden), over all T at once
-        return self.decode(h, state, points, features, joints, tactile, image)
+        return self.decode(h, state, points, features, joints, tactile, image, predict)
 
     # ``encode`` and ``decode`` are the two halves of ``forward`` around the LSTM, public so that
     # a study can step the LSTM between them itself (zipdpl/research/feedback.py).
@@ -639,13 +641,15 @@ class DeepPredictiveModel(nn.Module):
         x = torch.cat(lstm_in, dim=-1)  # (B, T, 2K + M [+ D_p] [+ K G^2])
         return x, points, features
 
-    def decode(self, h, state, points, features, joints, tactile=None, image=None) -> ModelOutput:
+    def decode(
+        self, h, state, points, features, joints, tactile=None, image=None, predict=True
+    ) -> ModelOutput:
         """The LSTM's output h (B, T, hidden) and final ``state``, with ``encode``'s points and
         feature maps -> the predictions for t+1 (``ModelOutput``). ``joints``: the input joints
         (B, T, M), where the step starts (joint_output="step"); ``tactile``: the input tactility
         (B, T, 6, 4, 4), where its change starts (tactile_output="step"; else unused);
         ``image``: the input frames (B, T, 3, H, W), where the image's change starts
-        (image_step_head; else unused)."""
+        (image_step_head; else unused); ``predict=False``: the joints alone (``step``)."""
         b, t = h.shape[:2]
         cfg, n, k = self.cfg, b * t, self.cfg.num_points
         s = cfg.image_size
@@ -654,15 +658,21 @@ class DeepPredictiveModel(nn.Module):
         code, joint_logits = self.joint_code(h)
         pred_joints = self.joints_from_code(code, joints)  # (B, T, M)
         origin = joints if cfg.joint_output == "step" else None
+        points = points.reshape(b, t, k, 2)  # (B, T, K, 2)
+        if not predict:  # plumbing: a controller's tick, the joints alone
+            return ModelOutput(
+                image=None, tactile=None, joints=pred_joints, joint_logits=joint_logits,
+                joint_code=code, step_origin=origin,
+                step_range=cfg.step_range if origin is not None else None, points=points,
+                predicted_points=None, state=state,
+            )  # fmt: skip
         predicted_points = torch.sigmoid(self.points_head(h)).reshape(b, t, k, 2)  # (B, T, K, 2)
         if cfg.points_output == "step":  # not in the paper: the motion from the present points
-            here = points.reshape(b, t, k, 2).detach()  # f_t, the step's start
-            predicted_points = here + cfg.points_step_range * (predicted_points - 0.5)
+            predicted_points = self.points_from_step(points, predicted_points)
         step_points = None
         if cfg.points_step_head:  # not in the paper: the motion, from h without its gradient
-            here = points.reshape(b, t, k, 2).detach()  # f_t, the step's start
             y = torch.sigmoid(self.points_step(h.detach())).reshape(b, t, k, 2)
-            step_points = here + cfg.points_step_range * (y - 0.5)  # (B, T, K, 2)
+            step_points = self.points_from_step(points, y)  # (B, T, K, 2)
         pred_tactile = reading = None
         if cfg.use_tactile:
             z = torch.tanh(self.tactile_head(h)).reshape(n, -1)  # (N, D_p)
@@ -674,6 +684,7 @@ class DeepPredictiveModel(nn.Module):
                 reading = self.tactile_reading_decoder(z).reshape(b, t, CHANNELS, ROWS, COLS)
 
         # Image prediction: heatmaps of the predicted points weight the encoder's feature maps.
+        maps_as_they_are = features  # (N, K, 16, 16), for the image's change (image_step_head)
         if cfg.heatmap_weighting:
             maps = heatmap(predicted_points.reshape(n, k, 2), self.feature_size, cfg.heatmap_width)
             weighted = features * maps  # (N, K, 16, 16)
@@ -685,12 +696,9 @@ class DeepPredictiveModel(nn.Module):
                     p = cfg.decoder_features_pool
                     coarse = nn.functional.avg_pool2d(as_is, p)  # (N, K, 16/P, 16/P)
                     as_is = coarse.repeat_interleave(p, 2).repeat_interleave(p, 3)  # 16 x 16
-                maps_as_they_are = features
                 features = torch.cat([weighted, as_is], 1)
             else:
-                maps_as_they_are, features = features, weighted
-        else:
-            maps_as_they_are = features
+                features = weighted
         features = features.contiguous(memory_format=torch.channels_last)
         pred_image = self.image_decoder(features).contiguous()  # (N, 3, H, W)
         pred_image = pred_image.reshape(b, t, 3, s, s)  # (B, T, 3, H, W)
@@ -719,13 +727,19 @@ class DeepPredictiveModel(nn.Module):
             joint_code=code,
             step_origin=origin,
             step_range=cfg.step_range if origin is not None else None,
-            points=points.reshape(b, t, k, 2),
+            points=points,
             predicted_points=predicted_points,
             state=state,
             tactile_reading=reading,
             step_points=step_points,
             step_image=step_image,
         )
+
+    def points_from_step(self, points, y):
+        """Not in the paper: the head's value y (B, T, K, 2) in [0, 1] -> the points at t+1 as a
+        motion from the encoder's present ``points`` f_t (taken without their gradient):
+        f^_{t+1} = f_t + points_step_range x (y - 0.5) (points_output="step", points_step_head)."""
+        return points.detach() + self.cfg.points_step_range * (y - 0.5)
 
     def joints_from_code(self, code, joints):
         """The head's value y (..., M) -> the predicted joints at t+1: y itself

@@ -84,14 +84,18 @@ class Policy:
         name: str = "",
         warmup_ticks: int = WARMUP_TICKS,
         source: str = "",
+        predict: bool = True,
     ):
         """``command_offset``: the (8,) offset added to each target (rad, m), as a checkpoint
         stores it; None: no offset. ``source``: where the model came from (a checkpoint's path),
-        named when its weights compute NaN or inf."""
+        named when its weights compute NaN or inf. ``predict=False``: each tick computes the
+        joints alone, not the image's, tactility's and points' predictions (``output`` then has
+        None there; no history is kept): what an evaluation needs, the same actions."""
         self.model = model.eval().cpu()
         self.bounds = bounds
         self.command_offset = _offset(command_offset)  # (8,) float32 tensor
-        self.keep_history = keep_history
+        self.predict = predict
+        self.keep_history = keep_history and predict
         self.name = name
         self.source = source or name or "the policy's model"
         self.warmup_ticks = check_int("warmup_ticks", warmup_ticks, 0)
@@ -151,7 +155,7 @@ class Policy:
         tactile = None
         if self.model.cfg.use_tactile:
             tactile = b.scale_tactile(obs["tactile"], clip=True)[None]  # (1, 6, 4, 4)
-        out = self.model.step(image, tactile, joints, self.state)
+        out = self.model.step(image, tactile, joints, self.state, predict=self.predict)
         self.state, self.output = out.state, out  # ``output``: the last tick's ModelOutput
         target = b.unscale_joints(out.joints[0]) + self.command_offset  # (8,) rad, m
         action = target.numpy().astype(np.float32)

@@ -36,13 +36,15 @@ PREDICTORS = {
     "image": ("model", "copy", "mean"),
     "tactile": ("model", "copy", "mean"),
     "points": ("model", "copy"),
-    "paper_image": ("model", "copy", "mean"),
-    "paper_points": ("model", "copy"),
 }
-UNITS = {
-    "image": "grey levels", "tactile": "N", "points": "px", "paper_image": "grey levels",
-    "paper_points": "px",
-}  # fmt: skip
+UNITS = {"image": "grey levels", "tactile": "N", "points": "px"}
+SHORT = {"image": "grey", "tactile": "N", "points": "px"}  # the units in the log's field names
+SECOND_HEADS = ("image", "points")
+"""Not in the paper: what a second head may predict; the paper's own is then measured beside it,
+as ``paper_image`` and ``paper_points``, in the same units against the same baselines."""
+PREDICTORS |= {f"paper_{m}": PREDICTORS[m] for m in SECOND_HEADS}
+UNITS |= {f"paper_{m}": UNITS[m] for m in SECOND_HEADS}
+SHORT |= {f"paper_{m}": SHORT[m] for m in SECOND_HEADS}
 
 
 @torch.no_grad()
@@ -74,13 +76,16 @@ def prediction_errors(out, image, tactile, tactile_span, lengths=None) -> dict:
     # not in the paper: a second head's image and points, where the model has them
     step_image, step_points = getattr(out, "step_image", None), getattr(out, "step_points", None)
     res = {"pairs": pairs.long()}
-    target = target_image = image[:, 1:].float()
+    target = image[:, 1:].float()
     predicted = out.image if step_image is None else step_image
     res["image"] = {
         "model": mean_over_pairs((predicted[:, :-1] - target).abs()) * 255,
         "copy": mean_over_pairs((image[:, :-1] - target).abs()) * 255,
         "mean": mean_over_pairs((constant(image) - target).abs()) * 255,
     }
+    if step_image is not None:  # the paper's decoder's beside the second head's
+        err = mean_over_pairs((out.image[:, :-1] - target).abs()) * 255
+        res["paper_image"] = {**res["image"], "model": err}
     if out.tactile is not None:
         span = torch.as_tensor(tactile_span, dtype=torch.float32).reshape(1, 1, 6, 1, 1)
         target = tactile[:, 1:]
@@ -96,11 +101,7 @@ def prediction_errors(out, image, tactile, tactile_span, lengths=None) -> dict:
         "model": mean_over_pairs((predicted[:, :-1] - nxt).norm(dim=-1) * px),
         "copy": mean_over_pairs((out.points[:, :-1] - nxt).norm(dim=-1) * px),
     }
-    # with a second head, the paper's own beside it
-    if step_image is not None:
-        err = mean_over_pairs((out.image[:, :-1] - target_image).abs()) * 255
-        res["paper_image"] = {**res["image"], "model": err}
-    if step_points is not None:
+    if step_points is not None:  # the paper's points head's beside the second head's
         err = mean_over_pairs((out.predicted_points[:, :-1] - nxt).norm(dim=-1) * px)
         res["paper_points"] = {**res["points"], "model": err}
     return res
@@ -125,12 +126,8 @@ def log_fields(pooled: dict, prefix: str = "val_") -> dict:
     """``pool``'s result as the training log's fields: ``val_image_grey``, ``val_image_copy_grey``,
     ``val_image_mean_grey``, ``val_tactile_N`` (likewise), ``val_points_px``,
     ``val_points_copy_px``."""
-    short = {
-        "image": "grey", "tactile": "N", "points": "px", "paper_image": "grey",
-        "paper_points": "px",
-    }  # fmt: skip
     return {
-        f"{prefix}{m}_{'' if p == 'model' else p + '_'}{short[m]}": round(x, 5)
+        f"{prefix}{m}_{'' if p == 'model' else p + '_'}{SHORT[m]}": round(x, 5)
         for m, v in pooled.items()
         for p, x in v.items()
     }
