@@ -119,6 +119,29 @@ def test_the_image_change_starts_at_copying_and_is_clipped_to_the_unit_range():
         model.decode(model.lstm(x)[0], None, points, features, joints, tactile)
 
 
+def test_the_image_change_is_drawn_at_half_the_size_one_change_per_block_of_four_pixels():
+    """The change's decoder draws y at half the image's size; each 2 x 2 block of pixels takes its
+    cell's change: i^_{t+1} = clip(i_t + 2 sigmoid(y) - 1, 0, 1) with y repeated over the block
+    (float64 numpy's np.repeat beside torch's upsampling), from the decoder's own output."""
+    torch.manual_seed(0)
+    model = DeepPredictiveModel(small(image_step_head=True)).eval()
+    with torch.no_grad():  # a change that is not nothing
+        model.image_step_decoder[2].weight.normal_(0, 0.3)
+    seen = []
+    model.image_step_decoder.register_forward_hook(lambda m, i, o: seen.append(o.detach()))
+    image, tactile, joints = inputs(model.cfg, seed=6)
+    with torch.no_grad():
+        out = model(image, tactile, joints)
+    (y,) = seen
+    b, t, _, s, _ = image.shape
+    assert y.shape == (b * t, 3, s // 2, s // 2)
+    y = y.numpy().astype(np.float64).reshape(b, t, 3, s // 2, s // 2)
+    change = (2 / (1 + np.exp(-y)) - 1).repeat(2, axis=3).repeat(2, axis=4)  # (B, T, 3, H, W)
+    assert (np.abs(change) > 1e-2).mean() > 0.5
+    want = np.clip(image.numpy().astype(np.float64) + change, 0, 1)
+    np.testing.assert_allclose(out.step_image.numpy(), want, atol=1e-6, rtol=0)
+
+
 def test_the_heads_loss_terms_are_their_squared_errors_and_train_them_alone():
     """g_f,step = mean (f^_step - f_{t+1})^2 and g_i,step = mean (i^_step - i_{t+1})^2 over the
     pairs (t, t+1) (numpy), each added to the total with weight 1; the paper's terms are measured

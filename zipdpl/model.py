@@ -141,13 +141,14 @@ class ModelConfig:
     decoder draws best, so they err 6-9x copying the present points (docs/research-log.md, "The
     predictions from heads of their own")."""
     image_step_head: bool = True
-    """Not in the paper (the recipe): a second image decoder (the paper's two transposed
-    convolutions), on the paper's decoder's input and the feature maps as they are, both without
-    their gradient, predicts the change of the image from the present frame: i^_{t+1} = clip(i_t + 2
-    sigmoid(y) - 1, 0, 1), its last layer zero at the start (copying the frame). Its image is the
-    prediction that ``python -m zipdpl fit`` measures (``ModelOutput.step_image``); the paper's
-    decoder's (``image``) stays in g_i as the paper has it, and the shared layers learn exactly as
-    without it (the same reason and entry as ``points_step_head``)."""
+    """Not in the paper (the recipe): a second image decoder, on the paper's decoder's input and
+    the feature maps as they are, both without their gradient, predicts the change of the image
+    from the present frame: i^_{t+1} = clip(i_t + 2 sigmoid(y) - 1, 0, 1), y drawn at half the
+    image's size (a 3 x 3 convolution on the 16 x 16 cells, then a transposed one to 32 x 32; each
+    2 x 2 block of pixels one change), its last layer zero at the start (copying the frame). Its
+    image is the prediction that ``python -m zipdpl fit`` measures (``ModelOutput.step_image``);
+    the paper's decoder's (``image``) stays in g_i as the paper has it, and the shared layers
+    learn exactly as without it (the same reason and entry as ``points_step_head``)."""
     use_smt: bool = True
     """Predict joints through the softmax transformation (else as values with an MSE loss)."""
     bins: int = 1000
@@ -547,13 +548,15 @@ class DeepPredictiveModel(nn.Module):
         if cfg.image_step_head:  # the image's change, from the decoder's input without gradient
             c2 = cfg.conv_channels[1]
             first = self.image_decoder[0]
-            last = nn.ConvTranspose2d(c2, 3, 4, stride=2, padding=1)  # (N, 3, 64, 64)
+            last = nn.ConvTranspose2d(c2, 3, 4, stride=2, padding=1)  # 16 -> 32 cells
             nn.init.zeros_(last.weight)  # a change of nothing at the start: copying the frame
             nn.init.zeros_(last.bias)
+            # plumbing: the change is drawn at half the image's size, so that the head's work
+            # over every frame of a batch stays small (docs/performance.md)
             self.image_step_decoder = nn.Sequential(
-                nn.ConvTranspose2d(first.in_channels + k, c2, 4, stride=2, padding=1),
+                nn.Conv2d(first.in_channels + k, c2, 3, padding=1),  # (N, c2, 16, 16)
                 nn.ReLU(inplace=True),
-                last,
+                last,  # (N, 3, 32, 32)
             )
 
     # ------------------------------------------------------------------------------------------
@@ -711,9 +714,11 @@ class DeepPredictiveModel(nn.Module):
                 )
             step_in = torch.cat([features.detach(), maps_as_they_are.detach()], 1)
             step_in = step_in.contiguous(memory_format=torch.channels_last)  # (N, C + K, 16, 16)
-            y = self.image_step_decoder(step_in).contiguous().reshape(b, t, 3, s, s)
+            y = self.image_step_decoder(step_in).contiguous()  # (N, 3, H/2, W/2)
             change = 2 * torch.sigmoid(y) - 1  # in (-1, 1); exactly 0 where y is 0
-            step_image = (image + change).clamp(0.0, 1.0)  # (B, T, 3, H, W)
+            # each 2 x 2 block of pixels one change (nearest: its backward is a cheap sum)
+            change = nn.functional.interpolate(change, size=(s, s), mode="nearest")
+            step_image = (image + change.reshape(b, t, 3, s, s)).clamp(0.0, 1.0)  # (B, T, 3, H, W)
         # A note on layouts (plumbing): the convolutions run on channels-last tensors, everything
         # else on the default layout. Each switch is an explicit .contiguous(...), whose backward
         # converts the gradient too, so that no convolution meets a gradient in the other layout
