@@ -231,3 +231,17 @@ def test_a_bfloat16_run_trains_and_refuses_other_precisions(demos, tmp_path):
     assert path.exists()
     with pytest.raises(ValueError, match="precision: expected 'float32' or 'bfloat16'"):
         train(tiny_config(demos, tmp_path / "x", precision="float16"), progress_bar=False)
+
+
+def test_bench_policy_times_the_joints_only_tick_beside_the_full_one(capsys):
+    """``bench policy`` times the evaluation's workers' tick (``Policy(predict=False)``) beside
+    the full tick at one thread, on the same observations, and checks their actions agree."""
+    from zipdpl.bench import bench_policy, print_policy_report
+
+    r = bench_policy(ticks=12)
+    assert r["ticks"] == 12 and r["joints_only_same_actions"] is True
+    for label in ("default", "1 thread", "1 thread, joints only"):
+        assert 0 < r[label]["median_ms"] <= r[label]["p95_ms"]
+    assert r["1 thread"]["threads"] == r["1 thread, joints only"]["threads"] == 1
+    print_policy_report(r)
+    assert "the same actions on every tick" in capsys.readouterr().out

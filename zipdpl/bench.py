@@ -11,7 +11,10 @@ own flags (``python -m zipdpl bench cluster --help``).
 ``bench policy`` times one closed-loop tick of ``Policy.act`` (observation in, joint targets out:
 scaling, ``model.step``, SMT decode, scaling back) on real observations from the simulator, with
 the shipped checkpoint (or ``--checkpoint``); median and 95th percentile over 200 ticks, with
-torch's default threads and with one thread (as evaluation workers run).
+torch's default threads and with one thread; and at one thread, timed in turn with it tick by
+tick, the evaluation's workers' tick, which computes the joints alone (``Policy(predict=False)``:
+none of the image's, tactility's and points' predictions), its actions checked against the full
+tick's.
 
 ``bench model`` measures, on the machine it runs on, with random inputs at the paper's sizes:
 - one training epoch of a variant (default D) with the recipe's settings: 36 sequences x 200
@@ -177,24 +180,36 @@ def bench_policy(checkpoint=None, ticks: int = 200) -> dict:
     )
     env.close()
     out = {"checkpoint": str(checkpoint), "ticks": len(frames)}
+    # the evaluation's workers' tick: the joints alone (Policy(predict=False)), timed beside the
+    # full tick at one thread, tick by tick in turn, each policy with its own state
+    joints_only = Policy.from_checkpoint(checkpoint, keep_history=False, predict=False)
     threads = torch.get_num_threads()
-    for label, n in (("default", threads), ("1 thread", 1)):
+    runs = {"default": (threads, [policy]), "1 thread": (1, [policy, joints_only])}
+    names = {id(policy): None, id(joints_only): "1 thread, joints only"}
+    same = True
+    for label, (n, policies) in runs.items():
         torch.set_num_threads(n)
-        policy.reset()
-        for o in frames[:10]:
-            policy.act(o)  # warm-up
-        policy.reset()
-        times = []
+        for p in policies:
+            p.reset()
+            for o in frames[:10]:
+                p.act(o)  # warm-up
+            p.reset()
+        times = {id(p): [] for p in policies}
         for o in frames:
-            t0 = time.perf_counter()
-            policy.act(o)
-            times.append(time.perf_counter() - t0)
-        out[label] = {
-            "threads": n,
-            "median_ms": 1e3 * float(np.median(times)),
-            "p95_ms": 1e3 * float(np.percentile(times, 95)),
-        }
+            actions = []
+            for p in policies:
+                t0 = time.perf_counter()
+                actions.append(p.act(o))
+                times[id(p)].append(time.perf_counter() - t0)
+            same = same and all(np.array_equal(a, actions[0]) for a in actions)
+        for p in policies:
+            out[names[id(p)] or label] = {
+                "threads": n,
+                "median_ms": 1e3 * float(np.median(times[id(p)])),
+                "p95_ms": 1e3 * float(np.percentile(times[id(p)], 95)),
+            }
     torch.set_num_threads(threads)
+    out["joints_only_same_actions"] = bool(same)
     return out
 
 
@@ -256,12 +271,18 @@ def print_policy_report(r: dict) -> None:
     print(
         f"  Policy.act, observation in -> joint targets out, {r['ticks']} ticks, {r['checkpoint']}"
     )
-    for label in ("default", "1 thread"):
+    for label in ("default", "1 thread", "1 thread, joints only"):
         x = r[label]
         print(
-            f"  {label:>8} ({x['threads']} threads): median {x['median_ms']:.2f} ms, "
+            f"  {label:>21} ({x['threads']} threads): median {x['median_ms']:.2f} ms, "
             f"95th percentile {x['p95_ms']:.2f} ms  (target <= 5 ms)"
         )
+    ratio = r["1 thread, joints only"]["median_ms"] / r["1 thread"]["median_ms"]
+    same = "the same actions" if r["joints_only_same_actions"] else "DIFFERENT actions"
+    print(
+        f"  joints only (Policy(predict=False), the evaluation's workers' tick): {ratio:.2f}x "
+        f"the full tick, timed in turn with it; {same} on every tick"
+    )
 
 
 def print_model_report(r: dict) -> None:
