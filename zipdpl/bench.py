@@ -184,29 +184,31 @@ def bench_policy(checkpoint=None, ticks: int = 200) -> dict:
     # full tick at one thread, tick by tick in turn, each policy with its own state
     joints_only = Policy.from_checkpoint(checkpoint, keep_history=False, predict=False)
     threads = torch.get_num_threads()
-    runs = {"default": (threads, [policy]), "1 thread": (1, [policy, joints_only])}
-    names = {id(policy): None, id(joints_only): "1 thread, joints only"}
+    runs = [  # (threads, {label: policy}): the policies of one run timed tick by tick in turn
+        (threads, {"default": policy}),
+        (1, {"1 thread": policy, "1 thread, joints only": joints_only}),
+    ]
     same = True
-    for label, (n, policies) in runs.items():
+    for n, policies in runs:
         torch.set_num_threads(n)
-        for p in policies:
+        for p in policies.values():
             p.reset()
             for o in frames[:10]:
                 p.act(o)  # warm-up
             p.reset()
-        times = {id(p): [] for p in policies}
+        times = {label: [] for label in policies}
         for o in frames:
             actions = []
-            for p in policies:
+            for label, p in policies.items():
                 t0 = time.perf_counter()
                 actions.append(p.act(o))
-                times[id(p)].append(time.perf_counter() - t0)
+                times[label].append(time.perf_counter() - t0)
             same = same and all(np.array_equal(a, actions[0]) for a in actions)
-        for p in policies:
-            out[names[id(p)] or label] = {
+        for label, ts in times.items():
+            out[label] = {
                 "threads": n,
-                "median_ms": 1e3 * float(np.median(times[id(p)])),
-                "p95_ms": 1e3 * float(np.percentile(times[id(p)], 95)),
+                "median_ms": 1e3 * float(np.median(ts)),
+                "p95_ms": 1e3 * float(np.percentile(ts, 95)),
             }
     torch.set_num_threads(threads)
     out["joints_only_same_actions"] = bool(same)
