@@ -111,6 +111,38 @@ def test_bench_train_times_the_trainers_update_on_each_path(demos, monkeypatch):
         bench_train(paths=("float16",), data=demos)
 
 
+def test_bench_train_takes_the_batch_and_refuses_one_larger_than_an_epoch(demos, monkeypatch):
+    """``bench train --batch N`` times updates of N windows (the update sees N), and a batch of
+    more windows than the demos' epoch holds is refused, not silently cut to the epoch."""
+    import zipdpl.bench_train as bt
+    import zipdpl.train as train_mod
+    from zipdpl.bench import main as bench
+
+    sizes, real = [], train_mod.update
+
+    def spy(model, opt, batch, alpha, weights=None, forward=None, loss=None):
+        sizes.append(batch.inputs["image"].shape[0])
+        return real(model, opt, batch, alpha, weights, forward, loss)
+
+    monkeypatch.setattr(train_mod, "update", spy)
+    bt.bench_train("B", repeats=1, paths=("float32",), data=demos, batch_size=3, window=8,
+                   matmul_n=64)  # fmt: skip
+    assert set(sizes) == {3}
+    # 6 demos of 20 ticks: 2 windows of 8 each, 12 in an epoch
+    with pytest.raises(ValueError, match="batch: expected 1 to 12 windows .* got 13"):
+        bt.bench_train("B", repeats=1, paths=("float32",), data=demos, batch_size=13, window=8)
+    seen = {}
+
+    def fake(*args, **kwargs):
+        seen.update(kwargs)
+        return {}
+
+    monkeypatch.setattr(bt, "bench_train", fake)
+    monkeypatch.setattr(bt, "print_report", lambda r: None)
+    assert bench(["train", "--batch", "5", "--repeats", "1"]) == 0
+    assert seen["batch_size"] == 5
+
+
 def test_bench_train_breakdown_sorts_the_profilers_operators(demos, capsys):
     """``bench train --breakdown``: each operator of torch's profiler falls in one category by
     its name (the autograd engine's records, which carry their operator's name, in the engine's),

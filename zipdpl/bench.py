@@ -316,7 +316,9 @@ def main(argv=None) -> int:
     parser.add_argument("--repeats", type=int, default=3, help="timed runs (the median is shown)")
     parser.add_argument("--sequences", type=int, default=36, help="sequences per epoch")
     parser.add_argument("--steps", type=int, default=200, help="time steps per sequence")
-    parser.add_argument("--batch", type=int, default=18, help="sequences per batch")
+    parser.add_argument(
+        "--batch", type=int, default=18, help="sequences per batch (bench train: windows)"
+    )
     parser.add_argument("--threads", type=int, default=1, help="bench train: torch threads")
     parser.add_argument(
         "--paths",
@@ -375,6 +377,7 @@ def main(argv=None) -> int:
                 args.threads,
                 args.repeats,
                 paths,
+                batch_size=args.batch,
                 overrides=args.overrides,
                 breakdown=args.breakdown,
                 versus=args.versus_fields,

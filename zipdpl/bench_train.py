@@ -92,6 +92,10 @@ def _one_update(tc, opt, parts, gen, dataset, batch_size):
     net, forward, loss = parts
     t0 = time.perf_counter()
     items, starts = window_starts(dataset, tc.window, gen, tc.window_to_end)
+    if not 1 <= batch_size <= len(items):
+        raise ValueError(
+            f"batch: expected 1 to {len(items)} windows (the demos' epoch), got {batch_size}"
+        )
     batch = make_batch(tc, dataset, items[:batch_size], starts[:batch_size], gen)
     lt = update(net, opt, batch, tc.schedule()(0), tc.loss_weights(), forward, loss)
     return time.perf_counter() - t0, lt.as_dict()
