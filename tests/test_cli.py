@@ -61,6 +61,7 @@ def test_help_lists_the_core_then_the_research_commands(capsys):
         "step-lr",
         "state-weight",
         "probe",
+        "alone",
     ):
         assert f"\n  {command} " in research and command not in core
 
@@ -69,7 +70,7 @@ def test_help_lists_the_core_then_the_research_commands(capsys):
     "command",
     [
         "blend", "dart", "noise", "smoothing", "burn-in", "feedback", "cosine-lr", "warmup-lr",
-        "step-lr", "state-weight", "probe",
+        "step-lr", "state-weight", "probe", "alone",
     ],
 )  # fmt: skip
 def test_research_commands_dispatch(command, capsys):

@@ -25,6 +25,7 @@ research (measured, not adopted: docs/research-log.md; code in zipdpl/research/)
   step-lr        train with the learning rate divided at one epoch (a step decay)
   state-weight   train with one bag state's windows drawn W times an epoch
   probe          what a model's points, maps and state carry about the path's bend (linear probes)
+  alone          a run trained on with only some of its parts: which part keeps a term falling
 """
 
 import sys
@@ -52,6 +53,7 @@ RESEARCH = (
     "step-lr",
     "state-weight",
     "probe",
+    "alone",
 )
 
 
@@ -106,6 +108,8 @@ def main(argv=None) -> int:
         from zipdpl.research.state_weight import main as run
     elif command == "probe":
         from zipdpl.research.probe import main as run
+    elif command == "alone":
+        from zipdpl.research.alone import main as run
     else:
         print(
             f"zipdpl: unknown command {command!r}; expected one of: {', '.join(CORE)}; "

@@ -1,9 +1,10 @@
 """The research wing: experiments that were measured and not adopted, kept runnable and tested.
 
-All but two tried a remedy for what docs/results.md found (the shipped model drops or jams the
+All but three tried a remedy for what docs/results.md found (the shipped model drops or jams the
 puller in closed loop, or is slow in state (iii)) and did not help enough to become part of the
-method; the noise study measured the task itself (how precise a controller must be), and the
-probe what a trained model keeps of the path's bend; neither changed anything. Their figures, how
+method; the noise study measured the task itself (how precise a controller must be), the
+probe what a trained model keeps of the path's bend, and ``alone`` which part of a trained model
+keeps a loss term falling; none changed anything. Their figures, how
 they were run and on which seeds, are in docs/research-log.md; the code stays so that every one of
 those figures can be made again. A learner can skip this folder: the paper's method is complete
 without it, and nothing in the core (the model, its training, the policy, the evaluation, the
@@ -33,5 +34,8 @@ command, so that every logged run can be made again.
   (``python -m zipdpl state-weight --weight iii=2``, with ``train``'s flags);
 - ``probe``: a measurement, like ``noise``: linear probes of what a trained model's attention
   points, its maps on a grid and its LSTM state carry about the bend of the path ahead
-  (``python -m zipdpl probe --checkpoint CKPT``).
+  (``python -m zipdpl probe --checkpoint CKPT``);
+- ``alone``: a measurement too: a run trained on with only some of its parts (the others frozen)
+  beside the whole of it, which part's learning keeps a loss term falling
+  (``python -m zipdpl alone --checkpoint CKPT --modules image_decoder``).
 """
