@@ -60,6 +60,7 @@ def test_help_lists_the_core_then_the_research_commands(capsys):
         "warmup-lr",
         "step-lr",
         "state-weight",
+        "part-lr",
         "probe",
         "alone",
     ):
@@ -70,7 +71,7 @@ def test_help_lists_the_core_then_the_research_commands(capsys):
     "command",
     [
         "blend", "dart", "noise", "smoothing", "burn-in", "feedback", "cosine-lr", "warmup-lr",
-        "step-lr", "state-weight", "probe", "alone",
+        "step-lr", "state-weight", "part-lr", "probe", "alone",
     ],
 )  # fmt: skip
 def test_research_commands_dispatch(command, capsys):

@@ -121,6 +121,11 @@ def _tiny_argv(demos, out, epochs=1):
             {"lr_schedule": "step", "decay_epoch": 1, "decay_factor": 0.5},
         ),
         ("state-weight", ["--weight", "iii=2"], {"state_weights": "iii=2"}),
+        (
+            "part-lr",
+            ["--modules", "tactile_head", "--scale", "2"],
+            {"part_lr_modules": "tactile_head", "part_lr_scale": 2.0},
+        ),
     ],
 )
 def test_the_research_commands_train_with_their_hooks(demos, tmp_path, command, flags, recorded):
@@ -134,6 +139,6 @@ def test_the_research_commands_train_with_their_hooks(demos, tmp_path, command, 
     saved = load_checkpoint(run / "checkpoint.pt")["train_config"]
     assert {k: saved[k] for k in recorded} == recorded
     studies = {"burn_in", "feedback", "lr_schedule", "warmup_epochs", "state_weights"}
-    studies |= {"decay_epoch", "decay_factor"}
+    studies |= {"decay_epoch", "decay_factor", "part_lr_modules", "part_lr_scale"}
     assert not studies - set(recorded) & set(saved)
     assert (saved["epochs"], saved["window"], saved["overrides"]["hidden"]) == (epochs, 5, 16)

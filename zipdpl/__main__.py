@@ -24,6 +24,7 @@ research (measured, not adopted: docs/research-log.md; code in zipdpl/research/)
   warmup-lr      train with a learning-rate warm-up over the first epochs
   step-lr        train with the learning rate divided at one epoch (a step decay)
   state-weight   train with one bag state's windows drawn W times an epoch
+  part-lr        train with some of the model's parts at a multiple of the learning rate
   probe          what a model's points, maps and state carry about the path's bend (linear probes)
   alone          a run trained on with only some of its parts: which part keeps a term falling
 """
@@ -52,6 +53,7 @@ RESEARCH = (
     "warmup-lr",
     "step-lr",
     "state-weight",
+    "part-lr",
     "probe",
     "alone",
 )
@@ -106,6 +108,8 @@ def main(argv=None) -> int:
         from zipdpl.research.step_lr import main as run
     elif command == "state-weight":
         from zipdpl.research.state_weight import main as run
+    elif command == "part-lr":
+        from zipdpl.research.part_lr import main as run
     elif command == "probe":
         from zipdpl.research.probe import main as run
     elif command == "alone":

@@ -245,6 +245,9 @@ class Hooks:
     """``f(tc, dataset, generator)`` -> one epoch's (items, starts)."""
     lr: Callable[["TrainConfig", int], float] | None = None
     """``f(tc, epoch)`` -> Adam's learning rate in that epoch (None: ``tc.lr`` throughout)."""
+    groups: Callable[[DeepPredictiveModel], list] | None = None
+    """``f(model)`` -> Adam's parameter groups, each ``{"params": [...], "lr_scale": x}``: some
+    parts at x times the rate (None: one group, every parameter at the rate)."""
     settings: dict = field(default_factory=dict)
     """What the hooks stand for in the run's record (default: nothing changed)."""
 
@@ -277,7 +280,8 @@ def train(
 
         torch.manual_seed(tc.seed)  # the initial weights
         model = DeepPredictiveModel(tc.model_config()).to(device)
-        opt = torch.optim.Adam(model.parameters(), lr=tc.lr, betas=tuple(tc.betas))
+        params = model.parameters() if hooks.groups is None else hooks.groups(model)
+        opt = torch.optim.Adam(params, lr=tc.lr, betas=tuple(tc.betas))
         gen = torch.Generator().manual_seed(tc.seed + 1)  # batch order and input noise
         record = _run_record(tc, model, train_set, val_set, hooks)  # what every checkpoint holds
         start, elapsed, average = _resume(resume, ckpt_path, log_path, record, model, opt, gen, tc)
@@ -296,7 +300,7 @@ def train(
             alpha = schedule(epoch)
             lr = tc.lr if hooks.lr is None else hooks.lr(tc, epoch)
             for group in opt.param_groups:
-                group["lr"] = lr
+                group["lr"] = lr * group.get("lr_scale", 1.0)
             model.train()
             items, starts = hooks.windows(tc, train_set, gen)
             sums: dict[str, float] = {}

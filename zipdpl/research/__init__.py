@@ -32,6 +32,8 @@ command, so that every logged run can be made again.
   (``python -m zipdpl step-lr --decay-epoch D --factor F``, with ``train``'s flags);
 - ``state_weight``: one bag state's windows drawn W times an epoch, a heavier weight on its demos
   (``python -m zipdpl state-weight --weight iii=2``, with ``train``'s flags);
+- ``part_lr``: some of the model's parts at a multiple of Adam's rate (``python -m zipdpl part-lr
+  --modules tactile_head,... --scale 3``, with ``train``'s flags);
 - ``probe``: a measurement, like ``noise``: linear probes of what a trained model's attention
   points, its maps on a grid and its LSTM state carry about the bend of the path ahead
   (``python -m zipdpl probe --checkpoint CKPT``);
