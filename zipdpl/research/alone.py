@@ -19,7 +19,8 @@ over the run's demos at the run's learning rate, with the same windows and the s
 
 If the alone arm's term comes down within a few epochs to a floor near where the run ended, the
 named part was already near its best for the rest of the model, and what keeps the term falling
-is the rest of the model learning. Measured in docs/research-log.md ("What keeps g_i falling").
+is the rest of the model learning. Measured in docs/research-log.md ("What keeps the predictive
+terms falling").
 """
 
 import argparse

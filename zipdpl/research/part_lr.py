@@ -2,20 +2,22 @@
 
 Not in the paper (one rate for the whole model). Issue 26 asks that g_p flatten within the run
 (falling by under 2 % over its last fifth). In the recipe's logs g_p comes down in two drops
-between plateaus (about 13e-3, then 5e-3, then 2.7e-3 x the scaling's range squared), the second
-at an epoch that differs from seed to seed (after 500 to 1,150 updates), and where it falls in
-the last fifth the fall there is 16-45 %. Trained on alone from a run's end (``python -m zipdpl
-alone --modules tactile_head,tactile_reading_decoder,tactile_decoder``), the layers that draw the
-predicted tactility from the LSTM's state fall exactly as the whole model does: g_p's learning is
-in its own layers. Adam's steps do not grow with a term's weight (each parameter's step is
-normalised by its gradient's size), and only g_p trains those layers, so ``--tactile-weight``
-cannot speed them; a rate of their own can. In epoch e the named parts' rate is
+between plateaus (about 13e-3, then 5e-3, then 2.7e-3), the second late in the run or not at
+all (on training seeds 2 and 3 at epochs 115-130 of the 150; the shipped D's seed 0 stays on the
+plateau): where it falls in the last fifth, the fall there is 35-45 %. Trained on alone from a
+run's end (``python -m zipdpl alone --modules tactile_head,tactile_reading_decoder,
+tactile_decoder``), the layers that draw the predicted tactility from the LSTM's state come to
+where the whole model goes: much of g_p's late learning is in its own layers. Adam's steps do
+not grow with a term's weight (each parameter's step is normalised by its gradient's size), and
+only g_p trains those layers, so ``--tactile-weight`` cannot speed them; a rate of their own can.
+In epoch e the named parts' rate is
 
     lr_e x scale        (the rest: lr_e, the recipe's or a schedule's)
 
 The initial weights and the batches are the seed's, as without it, so runs pair seed by seed;
 with ``--scale 1`` the run is the recipe's to the bit. Measured in docs/research-log.md ("The
-tactile layers at three times the rate").
+tactility's layers at three times the rate": the drop comes within the run on both seeds, but
+late; not adopted).
 
     python -m zipdpl part-lr --modules tactile_head,tactile_reading_decoder,tactile_decoder \\
         --scale 3 --variant D --data data/demos --seed 0 --out out/train/D_tac3  # train's flags
