@@ -12,6 +12,7 @@ from tiny import tiny_checkpoint
 from zipdpl.checkpoint import config_from_dict, load_checkpoint, release_checkpoint
 from zipdpl.model import DeepPredictiveModel
 from zipdpl.research.alone import main, run_config, train_arm, train_on
+from zipdpl.research.part_lr import part_hooks
 from zipdpl.train import _datasets, batch_loss, epoch_windows, make_batch
 
 
@@ -106,6 +107,9 @@ def test_bad_input_is_refused_with_the_reason(run, demos, tmp_path, capsys):
         (other / f.name).write_bytes(f.read_bytes())
     with pytest.raises(ValueError, match="expected the run's 6 training demos"):
         train_on(run, "image_decoder", epochs=1, data=other)
+    study = tiny_checkpoint(demos, tmp_path / "study", epochs=1, hooks=part_hooks("lstm", 2.0))
+    with pytest.raises(ValueError, match="a run of a study \\(part_lr_modules, part_lr_scale\\)"):
+        train_on(study, "image_decoder", epochs=1)
     with pytest.raises(SystemExit) as e:
         main(["--checkpoint", str(run), "--modules", "nope", "--epochs", "1"])
     assert e.value.code == 2 and "'nope' is not a part" in capsys.readouterr().err

@@ -2,13 +2,13 @@
 
 All but three tried a remedy for what docs/results.md found (the shipped model drops or jams the
 puller in closed loop, or is slow in state (iii)) and did not help enough to become part of the
-method; the noise study measured the task itself (how precise a controller must be), the
-probe what a trained model keeps of the path's bend, and ``alone`` which part of a trained model
-keeps a loss term falling; none changed anything. Their figures, how
-they were run and on which seeds, are in docs/research-log.md; the code stays so that every one of
-those figures can be made again. A learner can skip this folder: the paper's method is complete
-without it, and nothing in the core (the model, its training, the policy, the evaluation, the
-simulator) imports from here (tests/test_checkpoint.py checks it). A study plugs into the core's
+method; the noise study measured the task itself (how precise a controller must be), the probe
+what a trained model keeps of the path's bend, and ``alone`` which part of a trained model keeps
+a loss term falling; none changed anything. Their figures, how they were run and on which seeds,
+are in docs/research-log.md; the code stays so that every one of those figures can be made again.
+A learner can skip this folder: the paper's method is complete without it, and nothing in the
+core (the model, its training, the policy, the evaluation, the simulator) imports from here
+(tests/test_checkpoint.py checks it). A study plugs into the core's
 hooks instead (``train(..., hooks=...)``, ``evaluate(..., policy_wrapper=...)``) and has its own
 command, so that every logged run can be made again.
 

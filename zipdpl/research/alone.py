@@ -9,9 +9,9 @@ Is it the paper's image decoder that learns slowly (the transposed convolutions 
 predicted image from the heatmap-weighted features, Fig. 2 of the paper; only g_i trains them),
 or the layers it draws from (the CNN, the attention points, the LSTM), which every term trains?
 
-From a run's checkpoint (the weights it trains on, its alpha), two arms train on for N epochs
-over the run's demos at the run's learning rate, with the same windows and the same input noise
-(one generator seed for both):
+From a run's checkpoint (the weights it trains on, its alpha; a run of the recipe's loop, since a
+study's hooks are not replayed), two arms train on for N epochs over the run's demos at the run's
+learning rate, with the same windows and the same input noise (one generator seed for both):
 
 - ``whole``: every parameter, from the run's own Adam state: the run as if it went on;
 - ``alone``: only the named modules (``--modules image_decoder``), with a fresh Adam; every other
@@ -45,7 +45,13 @@ def run_config(ckpt: dict, path, data=None):
             "runs/D/checkpoint.pt); a released checkpoint keeps only the weights"
         )
     fields = {f.name for f in dataclasses.fields(TrainConfig)}
-    given = {k: v for k, v in ckpt["train_config"].items() if k in fields}  # not a study's keys
+    study = sorted(set(ckpt["train_config"]) - fields)  # a study's hooks (zipdpl.train.Hooks)
+    if study:
+        raise ValueError(
+            f"{path}: a run of a study ({', '.join(study)}); expected a run of the recipe's loop, "
+            "the only one the arms train on with"
+        )
+    given = dict(ckpt["train_config"])
     given["betas"] = tuple(given["betas"])
     over = given.get("overrides", {})  # JSON has lists where the config has tuples
     given["overrides"] = {k: tuple(v) if isinstance(v, list) else v for k, v in over.items()}
