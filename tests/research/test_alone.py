@@ -108,7 +108,7 @@ def test_bad_input_is_refused_with_the_reason(run, demos, tmp_path, capsys):
     with pytest.raises(ValueError, match="expected the run's 6 training demos"):
         train_on(run, "image_decoder", epochs=1, data=other)
     study = tiny_checkpoint(demos, tmp_path / "study", epochs=1, hooks=part_hooks("lstm", 2.0))
-    with pytest.raises(ValueError, match="a run of a study \\(part_lr_modules, part_lr_scale\\)"):
+    with pytest.raises(ValueError, match="a run of a study \\(part_lr_modules, part_lr_scale:"):
         train_on(study, "image_decoder", epochs=1)
     with pytest.raises(SystemExit) as e:
         main(["--checkpoint", str(run), "--modules", "nope", "--epochs", "1"])

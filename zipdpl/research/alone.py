@@ -48,8 +48,8 @@ def run_config(ckpt: dict, path, data=None):
     study = sorted(set(ckpt["train_config"]) - fields)  # a study's hooks (zipdpl.train.Hooks)
     if study:
         raise ValueError(
-            f"{path}: a run of a study ({', '.join(study)}); expected a run of the recipe's loop, "
-            "the only one the arms train on with"
+            f"{path}: a run of a study ({', '.join(study)}: settings the trainer does not "
+            "know); expected a run of the recipe's loop, the only one the arms train on with"
         )
     given = dict(ckpt["train_config"])
     given["betas"] = tuple(given["betas"])
