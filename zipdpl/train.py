@@ -302,23 +302,18 @@ def train(
             for group in opt.param_groups:
                 group["lr"] = lr * group.get("lr_scale", 1.0)
             model.train()
-            items, starts = hooks.windows(tc, train_set, gen)
-            sums: dict[str, float] = {}
-            for i in range(0, len(items), tc.batch_size):
-                idx = items[i : i + tc.batch_size]
-                first = None if starts is None else starts[i : i + tc.batch_size]
-                batch = make_batch(tc, train_set, idx, first, gen, device)
-                try:
-                    lt = update(net, opt, batch, alpha, weights, forward, loss)
-                except TrainingDiverged as e:
-                    bar.close()
-                    raise _diverged(e, epoch, ckpt_path) from None
-                for k, v in lt.as_dict().items():
-                    sums[k] = sums.get(k, 0.0) + v * len(idx)
+            try:
+                terms = train_epoch(
+                    tc, net, opt, train_set, gen, alpha, weights, forward, loss, hooks.windows,
+                    device,
+                )  # fmt: skip
+            except TrainingDiverged as e:
+                bar.close()
+                raise _diverged(e, epoch, ckpt_path) from None
 
             # --- plumbing: the log row, validation, the checkpoint ---
             row = {"epoch": epoch, "alpha": alpha, "lr": lr}
-            row.update({k: v / len(items) for k, v in sums.items()})
+            row.update(terms)
             if val_set is not None and ((epoch + 1) % tc.val_every == 0 or epoch + 1 == tc.epochs):
                 row.update(validation_row(model, val_set, alpha, weights))
             row["time"] = round(elapsed + time.time() - t0, 2)
@@ -590,6 +585,35 @@ def update(
     lt.total.backward()
     opt.step()
     return lt
+
+
+def train_epoch(
+    tc: TrainConfig,
+    model,
+    opt,
+    dataset: DemoDataset,
+    gen: torch.Generator,
+    alpha: float,
+    weights: LossWeights | None = None,
+    forward=None,
+    loss=None,
+    windows=epoch_windows,
+    device="cpu",
+) -> dict:
+    """One epoch of Adam on g: ``dataset``'s windows of the epoch (``windows``, from ``gen``) in
+    batches of ``tc.batch_size``, each made by ``make_batch`` and stepped by ``update``; returns
+    {term: its mean over the epoch's windows}, the log's terms. Raises ``TrainingDiverged``.
+    ``train`` runs its epochs here (and zipdpl/research/alone.py its arms')."""
+    items, starts = windows(tc, dataset, gen)
+    sums: dict[str, float] = {}
+    for i in range(0, len(items), tc.batch_size):
+        idx = items[i : i + tc.batch_size]
+        first = None if starts is None else starts[i : i + tc.batch_size]
+        batch = make_batch(tc, dataset, idx, first, gen, device)
+        lt = update(model, opt, batch, alpha, weights, forward, loss)
+        for k, v in lt.as_dict().items():
+            sums[k] = sums.get(k, 0.0) + v * len(idx)
+    return {k: v / len(items) for k, v in sums.items()}
 
 
 def update_parts(tc: TrainConfig, model: DeepPredictiveModel, forward=teacher_forcing) -> tuple:

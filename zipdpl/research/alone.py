@@ -31,6 +31,7 @@ import sys
 from pathlib import Path
 
 from zipdpl.checks import check_int
+from zipdpl.research.part_lr import part_names, part_parameters
 
 TERMS = ("image", "tactile", "points", "joints")  # g_i, g_p, g_f, g_a as the trainer logs them
 
@@ -60,19 +61,6 @@ def run_config(ckpt: dict, path, data=None):
     return TrainConfig(**given)
 
 
-def check_modules(model, modules) -> list[str]:
-    """``modules`` as a list of ``model``'s submodule names; a clear error for one it lacks."""
-    names = [m.strip() for m in (modules.split(",") if isinstance(modules, str) else modules)]
-    parts = {n for n, _ in model.named_modules() if n}
-    for n in names:
-        if n not in parts:
-            top = ", ".join(n for n, _ in model.named_children())
-            raise ValueError(f"modules: {n!r} is not a part of this model; its parts: {top}")
-    if not names:
-        raise ValueError("modules: expected at least one of the model's parts, got none")
-    return names
-
-
 def train_arm(ckpt: dict, tc, train_set, modules, epochs: int, seed: int) -> tuple:
     """One arm from the run's checkpoint ``ckpt``: every parameter from the run's Adam state
     (``modules`` None), or only ``modules`` with a fresh Adam; returns (its rows, the model)."""
@@ -80,7 +68,7 @@ def train_arm(ckpt: dict, tc, train_set, modules, epochs: int, seed: int) -> tup
 
     from zipdpl.checkpoint import config_from_dict
     from zipdpl.model import DeepPredictiveModel
-    from zipdpl.train import epoch_windows, make_batch, update
+    from zipdpl.train import train_epoch
 
     model = DeepPredictiveModel(config_from_dict(ckpt["config"]))
     model.load_state_dict(ckpt.get("weights_in_training", ckpt["model"]))
@@ -88,8 +76,7 @@ def train_arm(ckpt: dict, tc, train_set, modules, epochs: int, seed: int) -> tup
         opt = torch.optim.Adam(model.parameters(), lr=tc.lr, betas=tc.betas)
         opt.load_state_dict(copy.deepcopy(ckpt["optimizer"]))  # Adam steps its state in place
     else:
-        chosen = [model.get_submodule(n) for n in check_modules(model, modules)]
-        params = list({id(p): p for m in chosen for p in m.parameters()}.values())  # once each
+        params = part_parameters(model, modules)
         for p in model.parameters():
             p.requires_grad_(False)
         for p in params:
@@ -99,16 +86,8 @@ def train_arm(ckpt: dict, tc, train_set, modules, epochs: int, seed: int) -> tup
     rows = []
     for epoch in range(epochs):
         model.train()
-        items, starts = epoch_windows(tc, train_set, gen)
-        sums = {}
-        for i in range(0, len(items), tc.batch_size):
-            idx = items[i : i + tc.batch_size]
-            first = None if starts is None else starts[i : i + tc.batch_size]
-            batch = make_batch(tc, train_set, idx, first, gen)
-            terms = update(model, opt, batch, ckpt["alpha"], tc.loss_weights()).as_dict()
-            for k, v in terms.items():
-                sums[k] = sums.get(k, 0.0) + v * len(idx)
-        rows.append({"epoch": epoch, **{k: v / len(items) for k, v in sums.items()}})
+        terms = train_epoch(tc, model, opt, train_set, gen, ckpt["alpha"], tc.loss_weights())
+        rows.append({"epoch": epoch, **terms})
     return rows, model
 
 
@@ -123,7 +102,8 @@ def train_on(checkpoint, modules, epochs: int = 20, data=None, seed: int = 0) ->
     check_int("epochs", epochs, 1, what="epochs")
     ckpt = load_checkpoint(checkpoint)
     tc = run_config(ckpt, checkpoint, data)
-    names = check_modules(DeepPredictiveModel(config_from_dict(ckpt["config"])), modules)
+    names = part_names(modules)
+    part_parameters(DeepPredictiveModel(config_from_dict(ckpt["config"])), names)  # before the arms
     _setup(tc)
     train_set, _ = _datasets(tc)
     found = [f.name for f in train_set.files]

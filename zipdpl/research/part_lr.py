@@ -31,17 +31,35 @@ from zipdpl.checks import check_positive_float
 from zipdpl.train import Hooks
 
 
-def part_groups(model, modules: list[str], scale: float) -> list[dict]:
-    """Adam's parameter groups: the parameters of ``model``'s submodules ``modules`` at
-    ``scale`` times the rate, every other parameter at the rate, each parameter once."""
+def part_names(modules) -> list[str]:
+    """``modules`` (a list, or names separated by commas) as a list of names; refuses an empty
+    one."""
+    names = [m.strip() for m in (modules.split(",") if isinstance(modules, str) else modules)]
+    if not names or not all(names):
+        raise ValueError(f"modules: expected the names of the model's parts, got {modules!r}")
+    return names
+
+
+def part_parameters(model, modules) -> list:
+    """The parameters of ``model``'s submodules ``modules`` (``part_names``), each once, in the
+    model's order; a clear error for a part the model lacks or one without parameters.
+    ``part_groups`` and zipdpl/research/alone.py pick their parts here."""
+    names = part_names(modules)
     parts = {n for n, _ in model.named_modules() if n}
-    for n in modules:
+    for n in names:
         if n not in parts:
             top = ", ".join(n for n, _ in model.named_children())
             raise ValueError(f"modules: {n!r} is not a part of this model; its parts: {top}")
-    chosen = {id(p) for n in modules for p in model.get_submodule(n).parameters()}
+    chosen = {id(p) for n in names for p in model.get_submodule(n).parameters()}
     if not chosen:
-        raise ValueError(f"modules: {', '.join(modules)} hold no parameters")
+        raise ValueError(f"modules: {', '.join(names)} hold no parameters")
+    return [p for p in model.parameters() if id(p) in chosen]
+
+
+def part_groups(model, modules, scale: float) -> list[dict]:
+    """Adam's parameter groups: the parameters of ``model``'s submodules ``modules`` at
+    ``scale`` times the rate, every other parameter at the rate, each parameter once."""
+    chosen = {id(p) for p in part_parameters(model, modules)}
     fast = [p for p in model.parameters() if id(p) in chosen]
     rest = [p for p in model.parameters() if id(p) not in chosen]
     return [{"params": rest, "lr_scale": 1.0}, {"params": fast, "lr_scale": scale}]
@@ -50,9 +68,7 @@ def part_groups(model, modules: list[str], scale: float) -> list[dict]:
 def part_hooks(modules, scale: float) -> Hooks:
     """``zipdpl.train.Hooks`` with ``modules`` (a list, or names separated by commas) at
     ``scale`` (> 0) times Adam's rate."""
-    names = [m.strip() for m in (modules.split(",") if isinstance(modules, str) else modules)]
-    if not names or not all(names):
-        raise ValueError(f"modules: expected the names of the model's parts, got {modules!r}")
+    names = part_names(modules)
     scale = check_positive_float("scale", scale)
     return Hooks(
         groups=lambda model: part_groups(model, names, scale),
