@@ -252,7 +252,9 @@ def test_bench_train_times_a_second_model_beside_the_first(demos, monkeypatch, c
     assert all(a[k] == b[k] for k in ("image", "tactile", "joints", "points"))
     assert "image_step" in a and "image_step" not in b
     print_report(r)
-    assert f"{name} vs float32: largest relative difference 0.00e+00" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert f"{name} vs float32: largest relative difference 0.00e+00" in out
+    assert "float32 vs float32" not in out  # the baseline is not compared with itself
 
 
 def test_a_bfloat16_run_trains_and_refuses_other_precisions(demos, tmp_path):

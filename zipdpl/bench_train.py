@@ -282,6 +282,8 @@ def print_report(r: dict) -> None:
         )
     base = r["paths"][r["baseline"]]["first_terms"]
     for name, p in r["paths"].items():
+        if name == r["baseline"]:
+            continue  # the baseline beside itself says nothing
         # another model (--versus): the terms both have; the totals differ where the terms do
         keys = [k for k in base if k in p["first_terms"]]
         if len(keys) < len(base) or len(keys) < len(p["first_terms"]):
