@@ -13,7 +13,14 @@ from zipdpl.checkpoint import config_from_dict, load_checkpoint, release_checkpo
 from zipdpl.model import DeepPredictiveModel
 from zipdpl.research.alone import main, run_config, train_arm, train_on
 from zipdpl.research.part_lr import part_hooks
-from zipdpl.train import _datasets, batch_loss, epoch_windows, make_batch
+from zipdpl.train import (
+    _datasets,
+    batch_loss,
+    epoch_windows,
+    in_bfloat16,
+    make_batch,
+    teacher_forcing,
+)
 
 
 @pytest.fixture(scope="module")
@@ -53,6 +60,23 @@ def test_both_arms_start_from_the_runs_weights_on_the_same_batches(run):
     batch = make_batch(tc, train_set, items, starts, gen)
     lt = batch_loss(model.train(), batch, ckpt["alpha"], tc.loss_weights())
     assert whole[0]["image"] == pytest.approx(lt.as_dict()["image"], rel=1e-6)
+
+
+def test_the_arms_run_the_update_as_the_run_did(demos, tmp_path):
+    """A run trained under bfloat16 autocast (``--precision bfloat16``) goes on under it: the
+    arms' first epoch is the loss of the forward in bfloat16, not float32's (which differs)."""
+    path = tiny_checkpoint(demos, tmp_path / "bf16", epochs=2, batch_size=6, precision="bfloat16")
+    ckpt, tc, train_set, (whole, _) = _arms(path, None, epochs=1)
+    model = DeepPredictiveModel(config_from_dict(ckpt["config"]))
+    model.load_state_dict(ckpt.get("weights_in_training", ckpt["model"]))
+    gen = torch.Generator().manual_seed(5)
+    items, starts = epoch_windows(tc, train_set, gen)
+    batch = make_batch(tc, train_set, items, starts, gen)
+    model.train()
+    bf16 = batch_loss(model, batch, ckpt["alpha"], tc.loss_weights(), in_bfloat16(teacher_forcing))
+    fp32 = batch_loss(model, batch, ckpt["alpha"], tc.loss_weights())
+    assert whole[0]["image"] == pytest.approx(bf16.as_dict()["image"], rel=1e-6)
+    assert whole[0]["image"] != pytest.approx(fp32.as_dict()["image"], rel=1e-4)
 
 
 def test_the_whole_arm_goes_on_with_the_runs_adam_state(run):

@@ -68,7 +68,7 @@ def train_arm(ckpt: dict, tc, train_set, modules, epochs: int, seed: int) -> tup
 
     from zipdpl.checkpoint import config_from_dict
     from zipdpl.model import DeepPredictiveModel
-    from zipdpl.train import train_epoch
+    from zipdpl.train import train_epoch, update_parts
 
     model = DeepPredictiveModel(config_from_dict(ckpt["config"]))
     model.load_state_dict(ckpt.get("weights_in_training", ckpt["model"]))
@@ -83,10 +83,13 @@ def train_arm(ckpt: dict, tc, train_set, modules, epochs: int, seed: int) -> tup
             p.requires_grad_(True)
         opt = torch.optim.Adam(params, lr=tc.lr, betas=tc.betas)
     gen = torch.Generator().manual_seed(seed)  # the same windows and noise in both arms
+    net, forward, loss = update_parts(tc, model)  # the run's precision and compilation, as train's
     rows = []
     for epoch in range(epochs):
         model.train()
-        terms = train_epoch(tc, model, opt, train_set, gen, ckpt["alpha"], tc.loss_weights())
+        terms = train_epoch(
+            tc, net, opt, train_set, gen, ckpt["alpha"], tc.loss_weights(), forward, loss
+        )
         rows.append({"epoch": epoch, **terms})
     return rows, model
 

@@ -59,8 +59,8 @@ def part_parameters(model, modules) -> list:
 def part_groups(model, modules, scale: float) -> list[dict]:
     """Adam's parameter groups: the parameters of ``model``'s submodules ``modules`` at
     ``scale`` times the rate, every other parameter at the rate, each parameter once."""
-    chosen = {id(p) for p in part_parameters(model, modules)}
-    fast = [p for p in model.parameters() if id(p) in chosen]
+    fast = part_parameters(model, modules)
+    chosen = {id(p) for p in fast}
     rest = [p for p in model.parameters() if id(p) not in chosen]
     return [{"params": rest, "lr_scale": 1.0}, {"params": fast, "lr_scale": scale}]
 
