@@ -657,3 +657,84 @@ def test_the_fall_over_the_last_fifth_is_a_least_squares_line():
         train_mod.fall_over_last(rows, share=1.5)
     with pytest.raises(ValueError, match="rows: expected the log of at least 2 epochs"):
         train_mod.fall_over_last(rows[:1])
+
+
+# ---- a run on a GPU, as far as the CPU can show it ------------------------------------------
+# No GPU here: these check the parts of the GPU path that run on the CPU too. A GPU run draws
+# its input noise from a generator of its own on the device (``noise_generator``); with that
+# function made to return a second CPU generator, the CPU runs the same logic.
+
+
+def _noise_apart(monkeypatch):
+    def apart(gen, device, seed):  # as on a GPU: a generator of its own, seeded seed + 2
+        return torch.Generator().manual_seed(seed + 2)
+
+    monkeypatch.setattr(train_mod, "noise_generator", apart)
+
+
+def test_on_the_cpu_the_noise_comes_from_the_runs_generator():
+    gen = torch.Generator().manual_seed(1)
+    assert train_mod.noise_generator(gen, "cpu", 0) is gen
+    assert train_mod.noise_generator(gen, torch.device("cpu"), 0) is gen
+
+
+def test_noise_from_a_generator_apart_leaves_the_batch_order_to_the_runs(
+    demos, tmp_path, monkeypatch
+):
+    shared = load_checkpoint(tiny_checkpoint(demos, tmp_path / "shared", epochs=2))
+    quiet = load_checkpoint(
+        tiny_checkpoint(demos, tmp_path / "quiet", epochs=2, image_noise=0.0, joints_noise=0.0)
+    )
+    _noise_apart(monkeypatch)
+    apart = load_checkpoint(tiny_checkpoint(demos, tmp_path / "apart", epochs=2))
+    # the run's generator drew the batch order alone: as in a run without noise
+    assert torch.equal(apart["rng"], quiet["rng"]) and not torch.equal(shared["rng"], quiet["rng"])
+    # the noise's generator drew 2 epochs x 2 batches x (images, joints) from seed 0 + 2
+    g = torch.Generator().manual_seed(2)
+    for _ in range(2 * 2):
+        torch.randn(3, 20, 3, 64, 64, generator=g), torch.randn(3, 20, 8, generator=g)
+    assert torch.equal(apart["noise_rng"], g.get_state())
+    assert "noise_rng" not in shared
+    w_apart, w_shared = apart["model"], shared["model"]
+    assert not all(torch.equal(w_apart[k], w_shared[k]) for k in w_apart)  # other noise
+
+
+def test_noise_from_a_generator_apart_resumes_exactly(demos, tmp_path, monkeypatch):
+    _noise_apart(monkeypatch)
+    whole = tiny_checkpoint(demos, tmp_path / "whole", epochs=4)
+    assert_resume_is_exact(whole, tiny_config(demos, tmp_path / "broken", epochs=4), at=1)
+
+
+def test_a_dataset_moved_makes_its_batches_where_it_is(demos):
+    from zipdpl.data import DemoDataset, find_demos
+
+    files = find_demos(demos)
+    here, moved = DemoDataset(files), DemoDataset(files).to("meta")
+    assert here.device == torch.device("cpu") and moved.device == torch.device("meta")
+    for args in (([0, 2],), ([1, 3], [2, 5], 10)):
+        a, b = here.batch(*args), moved.batch(*args)
+        assert a.keys() == b.keys()
+        for k in a:  # cut, converted and scaled there: nothing made on the CPU and moved
+            assert b[k].device.type == "meta" and b[k].shape == a[k].shape, k
+            assert b[k].dtype == a[k].dtype == torch.float32, k
+    again = DemoDataset(files).to("cpu").batch([1, 3], [2, 5], 10)
+    assert all(torch.equal(again[k], here.batch([1, 3], [2, 5], 10)[k]) for k in again)
+
+
+def test_outputs_move_with_every_tensor(demos):
+    from tiny import TINY
+
+    from zipdpl.model import DeepPredictiveModel, get_variant
+
+    model = DeepPredictiveModel(get_variant("D", **TINY)).eval()
+    with torch.no_grad():
+        out = model(torch.rand(2, 3, 3, 64, 64), torch.rand(2, 3, 6, 4, 4), torch.rand(2, 3, 8))
+    moved = train_mod._output_to(out, "meta")
+    for name, v in vars(out).items():
+        w = getattr(moved, name)
+        if torch.is_tensor(v):
+            assert w.device.type == "meta" and w.shape == v.shape, name
+        elif name == "state":
+            assert all(s.device.type == "meta" for s in w) and len(w) == len(v)
+        else:
+            assert w == v, name  # step_range, the fields a model leaves None

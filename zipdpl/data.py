@@ -493,6 +493,20 @@ class DemoDataset(torch.utils.data.Dataset):
     def __getitem__(self, i: int) -> dict:
         return {k: v[0] for k, v in self.batch([i]).items()}
 
+    def to(self, device) -> "DemoDataset":
+        """Keep the demos on ``device`` (a GPU's memory): ``batch`` then cuts, converts and
+        scales there, and no frames cross from the CPU per batch (the trainer on a GPU; 36 demos
+        take 88 MB as uint8). Returns this dataset."""
+        for name in ("_image", "_tactile", "_joints", "_joints_target"):
+            if hasattr(self, name):
+                setattr(self, name, getattr(self, name).to(device))
+        return self
+
+    @property
+    def device(self) -> torch.device:
+        """Where the demos are kept (``to``): the CPU unless moved."""
+        return self._image.device
+
     def batch(self, indices, starts=None, length: int | None = None) -> dict:
         """Sequences ``indices`` stacked: image (B, T, 3, H, W), tactile (B, T, 6, 4, 4), joints
         (B, T, 8), all float32 in [0, 1] (tactile and joints of a validation set may stray beyond
@@ -501,7 +515,7 @@ class DemoDataset(torch.utils.data.Dataset):
 
         With ``starts`` (B ints) and ``length`` L: the windows t = start .. start+L-1 of those
         sequences instead, (B, L, ...) (the trainer's ``window``)."""
-        idx = torch.as_tensor(indices, dtype=torch.long)
+        idx = torch.as_tensor(indices, dtype=torch.long).to(self.device)
         if starts is None:
             image, tactile, joints = self._image[idx], self._tactile[idx], self._joints[idx]
             target = self._joints_target[idx] if self.has_joints_target else None
@@ -515,7 +529,7 @@ class DemoDataset(torch.utils.data.Dataset):
                     f"batch: windows of length {length} at starts {starts.tolist()} do not fit "
                     f"in sequences of {t} ticks (expected 2 <= length and start + length <= {t})"
                 )
-            ticks = starts[:, None] + torch.arange(length)  # (B, L)
+            ticks = (starts[:, None] + torch.arange(length)).to(self.device)  # (B, L)
             rows = idx[:, None]
             image, tactile = self._image[rows, ticks], self._tactile[rows, ticks]
             joints = self._joints[rows, ticks]
@@ -538,11 +552,13 @@ class DemoDataset(torch.utils.data.Dataset):
 
 def add_noise(batch: dict, image_std: float, joints_std: float, generator=None) -> dict:
     """Input noise for robustness (Gaussian, in [0, 1] units, clipped back to [0, 1]) on images and
-    joints; tactility and the targets stay clean. Returns a new dict."""
+    joints; tactility and the targets stay clean. Returns a new dict. The noise is drawn where
+    the batch is, so ``generator`` must be on its device."""
     out = dict(batch)
     for k, std in (("image", image_std), ("joints", joints_std)):
         if std > 0:
             x = batch[k]
-            noise = torch.randn(x.shape, generator=generator, dtype=x.dtype) * std
+            noise = torch.randn(x.shape, generator=generator, dtype=x.dtype, device=x.device)
+            noise = noise * std
             out[k] = (x + noise).clamp_(0, 1)
     return out

@@ -277,14 +277,18 @@ def train(
         ckpt_path, log_path = out / RUN_CHECKPOINT, out / LOG
         device = _setup(tc)
         train_set, val_set = _datasets(tc)
+        train_set.to(device)  # on a GPU the batches are made there (``make_batch``)
 
         torch.manual_seed(tc.seed)  # the initial weights
         model = DeepPredictiveModel(tc.model_config()).to(device)
         params = model.parameters() if hooks.groups is None else hooks.groups(model)
         opt = torch.optim.Adam(params, lr=tc.lr, betas=tuple(tc.betas))
-        gen = torch.Generator().manual_seed(tc.seed + 1)  # batch order and input noise
+        gen = torch.Generator().manual_seed(tc.seed + 1)  # batch order (and noise on the CPU)
+        noise = noise_generator(gen, device, tc.seed)  # the input noise's
         record = _run_record(tc, model, train_set, val_set, hooks)  # what every checkpoint holds
-        start, elapsed, average = _resume(resume, ckpt_path, log_path, record, model, opt, gen, tc)
+        start, elapsed, average = _resume(
+            resume, ckpt_path, log_path, record, model, opt, (gen, noise), tc
+        )
         if start >= tc.epochs:
             return _kept(model, average).eval(), ckpt_path
 
@@ -305,7 +309,7 @@ def train(
             try:
                 terms = train_epoch(
                     tc, net, opt, train_set, gen, alpha, weights, forward, loss, hooks.windows,
-                    device,
+                    device, noise,
                 )  # fmt: skip
             except TrainingDiverged as e:
                 bar.close()
@@ -324,7 +328,7 @@ def train(
             if epoch >= tc.epochs - tc.averaged_epochs():
                 average = WeightAverage.add(average, model)
             if (epoch + 1) % tc.checkpoint_every == 0 or epoch + 1 == tc.epochs:
-                state = _training_state(model, opt, gen, epoch + 1, alpha, average)
+                state = _training_state(model, opt, (gen, noise), epoch + 1, alpha, average)
                 save_checkpoint(ckpt_path, {**record, **state})
         bar.close()
         _kept(model, average)
@@ -486,10 +490,12 @@ def _kept(model, average: "WeightAverage | None"):
     return model
 
 
-def _training_state(model, opt, gen, epoch: int, alpha: float, average=None) -> dict:
-    """What a resumed run needs: the weights, Adam's state and the random generators; with a
-    weight average (``TrainConfig.average_epochs``), ``model`` holds the average (the weights
-    the policy loads) and ``weights_in_training`` the weights Adam goes on from."""
+def _training_state(model, opt, gens, epoch: int, alpha: float, average=None) -> dict:
+    """What a resumed run needs: the weights, Adam's state and the random generators (``gens``:
+    the run's and the noise's, ``noise_generator``); with a weight average
+    (``TrainConfig.average_epochs``), ``model`` holds the average (the weights the policy loads)
+    and ``weights_in_training`` the weights Adam goes on from."""
+    gen, noise = gens
     weights = _weights(model)
     state = {
         "model": weights if average is None else average.weights,
@@ -499,16 +505,19 @@ def _training_state(model, opt, gen, epoch: int, alpha: float, average=None) -> 
         "rng": gen.get_state(),
         "torch_rng": torch.get_rng_state(),
     }
+    if noise is not gen:  # a generator of its own on the device
+        state["noise_rng"] = noise.get_state()
     if average is not None:
         state["weights_in_training"] = weights
         state["average_count"] = average.count
     return state
 
 
-def _resume(resume, ckpt_path, log_path, record, model, opt, gen, tc) -> tuple:
-    """Load the run's checkpoint into ``model``, ``opt`` and ``gen`` where ``resume`` (its
+def _resume(resume, ckpt_path, log_path, record, model, opt, gens, tc) -> tuple:
+    """Load the run's checkpoint into ``model``, ``opt`` and ``gens`` where ``resume`` (its
     settings checked by ``zipdpl.checkpoint.check_resumable``); returns (first epoch to train,
     seconds the run has taken so far, the weight average so far or None)."""
+    gen, noise = gens
     if resume and ckpt_path.exists():
         ckpt = load_checkpoint(ckpt_path)
         defaults = _jsonable(dataclasses.asdict(TrainConfig()))
@@ -529,6 +538,8 @@ def _resume(resume, ckpt_path, log_path, record, model, opt, gen, tc) -> tuple:
             _check_optimizer_shapes(opt)
             gen.set_state(ckpt["rng"])
             torch.set_rng_state(ckpt["torch_rng"])
+            if noise is not gen and "noise_rng" in ckpt:  # else (a CPU run's) from its seed
+                noise.set_state(ckpt["noise_rng"])
         except (RuntimeError, ValueError, TypeError, KeyError) as e:
             raise ValueError(
                 f"{ckpt_path}: its optimizer or random-generator state cannot be restored "
@@ -553,7 +564,9 @@ def _resume(resume, ckpt_path, log_path, record, model, opt, gen, tc) -> tuple:
 def make_batch(tc: TrainConfig, dataset: DemoDataset, idx, first, gen, device="cpu") -> Batch:
     """The trainer's batch of demos ``idx`` (windows from ticks ``first``, or whole sequences
     where None): the clean windows as targets, with the input noise of ``tc`` drawn from ``gen``
-    as inputs. ``train`` and ``bench train`` make their batches here."""
+    as inputs, on ``device``. Where the dataset is kept on the device (``DemoDataset.to``) the
+    batch is made there, and ``gen`` must be a generator there (``noise_generator``). ``train``
+    and ``bench train`` make their batches here."""
     noise = (tc.image_noise, tc.joints_noise)
     clean = dataset.batch(idx, first, tc.window if first is not None else None)
     noisy = add_noise(clean, *noise, generator=gen)
@@ -562,6 +575,18 @@ def make_batch(tc: TrainConfig, dataset: DemoDataset, idx, first, gen, device="c
 
 def _to(batch: dict, device) -> dict:
     return {k: v.to(device) for k, v in batch.items()}
+
+
+def noise_generator(gen: torch.Generator, device, seed: int) -> torch.Generator:
+    """The generator of the run's input noise: on the CPU the run's own ``gen`` (batch order and
+    noise from one stream, as always), on a GPU one of its own there, seeded ``seed + 2``. Drawn
+    on the CPU, a batch of the paper's setting (18 sequences of 200 frames: 44 million values)
+    takes 0.2 s serially, so the 20,000 updates of ``--full`` would spend over an hour making
+    noise whatever the GPU does (docs/performance.md). A run on a GPU is thus not the same
+    stream as on the CPU, but it is its own: its checkpoints hold this generator's state."""
+    if torch.device(device).type == "cpu":
+        return gen
+    return torch.Generator(device=device).manual_seed(seed + 2)
 
 
 def update(
@@ -599,17 +624,19 @@ def train_epoch(
     loss=None,
     windows=epoch_windows,
     device="cpu",
+    noise=None,
 ) -> dict:
     """One epoch of Adam on g: ``dataset``'s windows of the epoch (``windows``, from ``gen``) in
-    batches of ``tc.batch_size``, each made by ``make_batch`` and stepped by ``update``; returns
-    {term: its mean over the epoch's windows}, the log's terms. Raises ``TrainingDiverged``.
-    ``train`` runs its epochs here (and zipdpl/research/alone.py its arms')."""
+    batches of ``tc.batch_size``, each made by ``make_batch`` (the input noise from ``noise``,
+    default ``gen``: ``noise_generator``) and stepped by ``update``; returns {term: its mean over
+    the epoch's windows}, the log's terms. Raises ``TrainingDiverged``. ``train`` runs its epochs
+    here (and zipdpl/research/alone.py its arms')."""
     items, starts = windows(tc, dataset, gen)
     sums: dict[str, float] = {}
     for i in range(0, len(items), tc.batch_size):
         idx = items[i : i + tc.batch_size]
         first = None if starts is None else starts[i : i + tc.batch_size]
-        batch = make_batch(tc, dataset, idx, first, gen, device)
+        batch = make_batch(tc, dataset, idx, first, gen if noise is None else noise, device)
         lt = update(model, opt, batch, alpha, weights, forward, loss)
         for k, v in lt.as_dict().items():
             sums[k] = sums.get(k, 0.0) + v * len(idx)
@@ -726,8 +753,21 @@ def validation_row(model, val_set: DemoDataset, alpha: float, weights: LossWeigh
 def _teacher_forced(model, dataset: DemoDataset) -> tuple:
     """(the whole dataset as one batch, the model's outputs over it), teacher-forced."""
     model.eval()
-    b = dataset.batch(range(len(dataset)))
-    return b, model(b["image"], b["tactile"] if model.cfg.use_tactile else None, b["joints"])
+    b = _to(dataset.batch(range(len(dataset))), "cpu")  # the figures are worked out on the CPU
+    device = next(model.parameters()).device
+    if device.type == "cpu":
+        return b, model(b["image"], b["tactile"] if model.cfg.use_tactile else None, b["joints"])
+    x = _to(b, device)  # a model on a GPU: run there, its outputs back on the CPU
+    out = model(x["image"], x["tactile"] if model.cfg.use_tactile else None, x["joints"])
+    return b, _output_to(out, "cpu")
+
+
+def _output_to(out: ModelOutput, device) -> ModelOutput:
+    """``out`` with its tensors (the LSTM state's too) on ``device``."""
+    values = {f.name: getattr(out, f.name) for f in dataclasses.fields(out)}
+    moved = {k: v.to(device) for k, v in values.items() if torch.is_tensor(v)}
+    moved["state"] = tuple(s.to(device) for s in out.state)
+    return dataclasses.replace(out, **moved)
 
 
 @torch.no_grad()
