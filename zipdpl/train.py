@@ -213,7 +213,8 @@ class Batch:
     dataset: DemoDataset
     """The training set the windows were cut from."""
     generator: torch.Generator
-    """The run's generator (batch order, input noise): a hook that draws takes from it."""
+    """The generator of the input noise (``noise_generator``: on the CPU the run's own, which
+    draws the batch order too; on a GPU one there): a hook that draws noise takes from it."""
     noise: tuple
     """(image std, joints std) of the input noise."""
 
