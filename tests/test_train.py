@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from tiny import assert_resume_is_exact, tiny_checkpoint, tiny_config
+from tiny import TICKS, assert_resume_is_exact, tiny_checkpoint, tiny_config
 
 import zipdpl.train as train_mod
 from zipdpl.checkpoint import (
@@ -691,8 +691,8 @@ def test_noise_from_a_generator_apart_leaves_the_batch_order_to_the_runs(
     assert torch.equal(apart["rng"], quiet["rng"]) and not torch.equal(shared["rng"], quiet["rng"])
     # the noise's generator drew 2 epochs x 2 batches x (images, joints) from seed 0 + 2
     g = torch.Generator().manual_seed(2)
-    for _ in range(2 * 2):
-        torch.randn(3, 20, 3, 64, 64, generator=g), torch.randn(3, 20, 8, generator=g)
+    for _ in range(2 * 2):  # batches of 3 whole tiny demos
+        torch.randn(3, TICKS, 3, 64, 64, generator=g), torch.randn(3, TICKS, 8, generator=g)
     assert torch.equal(apart["noise_rng"], g.get_state())
     assert "noise_rng" not in shared
     w_apart, w_shared = apart["model"], shared["model"]
@@ -721,7 +721,7 @@ def test_a_dataset_moved_makes_its_batches_where_it_is(demos):
     assert all(torch.equal(again[k], here.batch([1, 3], [2, 5], 10)[k]) for k in again)
 
 
-def test_outputs_move_with_every_tensor(demos):
+def test_outputs_move_with_every_tensor():
     from tiny import TINY
 
     from zipdpl.model import DeepPredictiveModel, get_variant
@@ -729,7 +729,7 @@ def test_outputs_move_with_every_tensor(demos):
     model = DeepPredictiveModel(get_variant("D", **TINY)).eval()
     with torch.no_grad():
         out = model(torch.rand(2, 3, 3, 64, 64), torch.rand(2, 3, 6, 4, 4), torch.rand(2, 3, 8))
-    moved = train_mod._output_to(out, "meta")
+    moved = out.to("meta")
     for name, v in vars(out).items():
         w = getattr(moved, name)
         if torch.is_tensor(v):
@@ -738,3 +738,4 @@ def test_outputs_move_with_every_tensor(demos):
             assert all(s.device.type == "meta" for s in w) and len(w) == len(v)
         else:
             assert w == v, name  # step_range, the fields a model leaves None
+    assert sum(torch.is_tensor(v) for v in vars(out).values()) >= 10  # the second heads' too

@@ -410,6 +410,14 @@ class ModelOutput:
         "predicted_points", "tactile_reading", "step_points", "step_image",
     )  # fmt: skip
 
+    def to(self, device) -> "ModelOutput":
+        """These outputs with every tensor (the LSTM state's too) on ``device``: a model's on a
+        GPU brought back to the CPU (zipdpl/train.py's validation)."""
+        moved = {f: getattr(self, f) for f in self.PER_TICK}
+        moved = {f: None if v is None else v.to(device) for f, v in moved.items()}
+        state = tuple(s.to(device) for s in self.state)
+        return ModelOutput(**moved, step_range=self.step_range, state=state)
+
     def prediction(self, name: str) -> torch.Tensor:
         """The model's prediction of the image ("image") or of the attention points ("points"):
         the second head's where the model has one (``step_image``, ``step_points``), else the

@@ -755,20 +755,9 @@ def _teacher_forced(model, dataset: DemoDataset) -> tuple:
     """(the whole dataset as one batch, the model's outputs over it), teacher-forced."""
     model.eval()
     b = _to(dataset.batch(range(len(dataset))), "cpu")  # the figures are worked out on the CPU
-    device = next(model.parameters()).device
-    if device.type == "cpu":
-        return b, model(b["image"], b["tactile"] if model.cfg.use_tactile else None, b["joints"])
-    x = _to(b, device)  # a model on a GPU: run there, its outputs back on the CPU
+    x = _to(b, next(model.parameters()).device)  # the model's device (on the CPU: the same b)
     out = model(x["image"], x["tactile"] if model.cfg.use_tactile else None, x["joints"])
-    return b, _output_to(out, "cpu")
-
-
-def _output_to(out: ModelOutput, device) -> ModelOutput:
-    """``out`` with its tensors (the LSTM state's too) on ``device``."""
-    values = {f.name: getattr(out, f.name) for f in dataclasses.fields(out)}
-    moved = {k: v.to(device) for k, v in values.items() if torch.is_tensor(v)}
-    moved["state"] = tuple(s.to(device) for s in out.state)
-    return dataclasses.replace(out, **moved)
+    return b, out.to("cpu")  # from a model on a GPU, its outputs back
 
 
 @torch.no_grad()
