@@ -164,7 +164,7 @@ def test_zero_ticks_and_zero_episodes_are_refused_before_any_work(tmp_path, monk
         evaluate_mod.evaluate(tmp_path / "not-read-yet.pt", max_ticks=0)
     monkeypatch.setattr(zipdpl.sim, "UnzipEnv", _refuse("the simulator"))
     assert evaluate_mod.main(["--stand-still", "--max-ticks", "0"]) == 2
-    assert "max_ticks" in capsys.readouterr().err
+    assert "--max-ticks: expected" in capsys.readouterr().err
     monkeypatch.setattr(sim_bench, "UnzipEnv", _refuse("the simulator"))
     with pytest.raises(SystemExit) as e:
         sim_bench.main(["--episodes", "0"])
@@ -1083,3 +1083,30 @@ def test_a_controller_that_workers_cannot_receive_is_refused_by_name():
 
     with pytest.raises(ValueError, match=r"checkpoint \(a controller\): .* does not pickle"):
         evaluate_mod.evaluate(Local(), trials=1, states=["i"], workers=2, max_ticks=2)
+
+
+# ---- a command's refusal names the flag the user typed, not the function's parameter ---------
+
+
+@pytest.mark.parametrize(
+    "argv, flag",
+    [
+        (["--warmup", "-1"], "--warmup: expected an integer >= 0 ticks, got -1"),
+        (["--trials", "0"], "--trials: expected an integer >= 1, got 0"),
+        (["--workers", "0"], "--workers: expected an integer >= 1, got 0"),
+        (["--seed", "-1"], "--seed: expected an integer >= 0, got -1"),
+        (["--states", "i,iv"], "--states: expected bag states among"),
+    ],
+)
+def test_evaluate_and_fit_refusals_name_the_flags(argv, flag, monkeypatch, capsys):
+    import zipdpl.fit as fit_mod
+    import zipdpl.sim
+
+    monkeypatch.setattr(zipdpl.sim, "UnzipEnv", _refuse("the simulator"))
+    assert evaluate_mod.main(["--stand-still", *argv]) == 2
+    assert flag in capsys.readouterr().err
+    if argv[0] in ("--warmup", "--workers"):  # not flags of fit
+        return
+    with pytest.raises(SystemExit) as e:
+        fit_mod.main(["--checkpoint", str(SHIPPED), *argv])
+    assert e.value.code == 2 and flag in capsys.readouterr().err

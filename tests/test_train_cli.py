@@ -142,3 +142,14 @@ def test_the_research_commands_train_with_their_hooks(demos, tmp_path, command, 
     studies |= {"decay_epoch", "decay_factor", "part_lr_modules", "part_lr_scale"}
     assert not studies - set(recorded) & set(saved)
     assert (saved["epochs"], saved["window"], saved["overrides"]["hidden"]) == (epochs, 5, 16)
+
+
+def test_an_unknown_set_field_is_refused_naming_the_model_fields():
+    from zipdpl.train_cli import parse_settings
+
+    with pytest.raises(ValueError, match=r"--set hiden=64: 'hiden' is not a setting.*hidden"):
+        parse_settings(["hiden=64"])
+    assert parse_settings(["hidden=64", "conv_channels=16,32"]) == {
+        "hidden": 64,
+        "conv_channels": (16, 32),
+    }

@@ -43,6 +43,16 @@ def field_docs(cls) -> dict[str, str]:
     return docs
 
 
+def as_flag(message: str, flags: dict[str, str]) -> str:
+    """A function's refusal as the flag the user typed: with ``flags`` {"warmup_ticks":
+    "--warmup"}, "warmup_ticks: expected ..." becomes "--warmup: expected ...". A message that
+    names no parameter of ``flags`` is returned as it is."""
+    name, sep, rest = message.partition(":")
+    if sep and name in flags:
+        return f"{flags[name]}:{rest}"
+    return message
+
+
 def _converter(tp, default):
     """A function str -> value for a field annotated ``tp`` (None where the type is unknown)."""
     optional = False

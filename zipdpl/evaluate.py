@@ -49,6 +49,7 @@ from tqdm import tqdm
 import zipdpl
 from zipdpl.atomic import atomic_path, check_distinct, check_writable
 from zipdpl.checks import check_int
+from zipdpl.cli import as_flag
 from zipdpl.fastmode import flag_or_pick
 from zipdpl.jobs import JobsFailed, add_cluster_argument
 from zipdpl.sim.bag_states import BAG_STATES, check_states
@@ -468,6 +469,17 @@ def add_trial_arguments(p: argparse.ArgumentParser):
     )
 
 
+TRIAL_FLAGS = {
+    "trials": "--trials",
+    "seed": "--seed",
+    "workers": "--workers",
+    "states": "--states",
+    "max_ticks": "--max-ticks",
+    "warmup_ticks": "--warmup",
+}
+"""``evaluate``'s parameters as the flags of ``add_trial_arguments``: a refusal names the flag."""
+
+
 def run_trials(a: argparse.Namespace, source, prog: str = "evaluate", **evaluate_kw) -> int:
     """``evaluate(source, ...)`` as a command, with the flags of ``add_trial_arguments``: the
     outputs checked before any trial (writable, neither the checkpoint nor each other), the
@@ -496,7 +508,7 @@ def run_trials(a: argparse.Namespace, source, prog: str = "evaluate", **evaluate
             **evaluate_kw,
         )
     except ValueError as e:
-        print(f"zipdpl {prog}: {e}", file=sys.stderr)
+        print(f"zipdpl {prog}: {as_flag(str(e), TRIAL_FLAGS)}", file=sys.stderr)
         return 2
     except JobsFailed as e:  # a trial raised: the message names it and where the others are
         print(f"zipdpl {prog}: {e}", file=sys.stderr)

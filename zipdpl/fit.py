@@ -51,6 +51,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from zipdpl.checks import check_int
+from zipdpl.cli import as_flag
 from zipdpl.predictions import as_numpy, format_predictions, pool, prediction_errors
 from zipdpl.sim.bag_states import BAG_STATES, check_states
 
@@ -270,10 +271,6 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--json", default=None, help="write the figures here (JSON)")
     a = p.parse_args(argv)
-    states = a.states.split(",")
-    bad = [s for s in states if s not in BAG_STATES]
-    if bad:
-        p.error(f"--states: expected bag states among {BAG_STATES}, got {bad[0]!r}")
     try:
         if a.json:  # before the trials, not after them
             from zipdpl.atomic import check_distinct, check_writable
@@ -284,12 +281,13 @@ def main(argv: list[str] | None = None) -> int:
             a.checkpoint,
             seed=a.seed,
             trials=a.trials,
-            states=states,
+            states=a.states.split(","),
             skip=a.skip,
             hold_frame=a.hold_frame,
         )
     except (ValueError, FileNotFoundError) as e:
-        p.error(str(e))
+        flags = {"seed": "--seed", "trials": "--trials", "states": "--states", "skip": "--skip"}
+        p.error(as_flag(str(e), flags))
     print(format_fit(res))
     if a.json:
         from zipdpl.atomic import write_text

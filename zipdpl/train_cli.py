@@ -29,7 +29,7 @@ import zipdpl
 from zipdpl.atomic import check_writable
 from zipdpl.checkpoint import RELEASE_WEIGHTS, RUN_CHECKPOINT, load_checkpoint, release_checkpoint
 from zipdpl.fastmode import say
-from zipdpl.model import PAPER_FORM
+from zipdpl.model import PAPER_FORM, ModelConfig
 from zipdpl.runlock import run_lock
 from zipdpl.train import (
     DEFAULT_EPOCHS,
@@ -61,12 +61,19 @@ def _parse_value(s: str):
 
 def parse_settings(items) -> dict:
     """``--set FIELD=VALUE`` items -> {field: value}, each value an int, a float, a boolean, a
-    tuple ("16,32") or else the string. ``train`` and ``bench train`` read their ``--set`` so."""
+    tuple ("16,32") or else the string. ``train`` and ``bench train`` read their ``--set`` so.
+    A FIELD that is not one of ``ModelConfig``'s is refused, naming its fields."""
+    fields = [f.name for f in dataclasses.fields(ModelConfig)]
     settings = {}
     for item in items:
         if "=" not in item:
             raise ValueError(f"--set expects FIELD=VALUE, got {item!r}")
         k, v = item.split("=", 1)
+        if k not in fields:
+            raise ValueError(
+                f"--set {item}: {k!r} is not a setting of the model; expected one of "
+                f"ModelConfig's fields: {', '.join(fields)}"
+            )
         settings[k] = _parse_value(v)
     return settings
 
@@ -173,14 +180,10 @@ def config_from_args(argv, p: argparse.ArgumentParser | None = None):
 def _as_flag(message: str, overrides: dict) -> str:
     """A config error as the flag the user typed: "seed: ..." -> "--seed: ..."; a ModelConfig
     field as "--set FIELD=...: ..."."""
-    field, sep, rest = message.partition(":")
-    if not sep or " " in field:
-        return message
-    if field in overrides:
-        return f"--set {field}={overrides[field]}:{rest}"
-    if field in {f.name for f in dataclasses.fields(TrainConfig)}:
-        return f"--{field.replace('_', '-')}:{rest}"
-    return message
+    from zipdpl.cli import as_flag
+
+    flags = {f.name: "--" + f.name.replace("_", "-") for f in dataclasses.fields(TrainConfig)}
+    return as_flag(message, {**flags, **{k: f"--set {k}={v}" for k, v in overrides.items()}})
 
 
 RUN_FILES = (RUN_CHECKPOINT, LOG, "loss.png")  # what a run leaves in its folder
