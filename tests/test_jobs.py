@@ -211,9 +211,10 @@ def test_reproduce_names_a_failed_run_and_writes_the_others(tmp_path, monkeypatc
 
 
 def _fake_demos(tmp_path) -> str:
-    (tmp_path / "demos").mkdir()
-    (tmp_path / "demos" / "demo_000_i_seed0.npz").write_bytes(b"")  # found, never read here
-    return str(tmp_path / "demos")
+    """Demos reproduce reads before its runs (tests/tiny.py); the fake runs never train on them."""
+    from tiny import make_tiny_demos
+
+    return str(make_tiny_demos(tmp_path / "demos"))
 
 
 def _row(name, seed):

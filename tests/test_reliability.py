@@ -12,6 +12,7 @@ import shutil
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 import zipfile
 from pathlib import Path
@@ -932,13 +933,23 @@ def test_an_out_that_is_a_file_or_read_only_is_refused_before_training(
     afile = tmp_path / "afile"
     afile.write_text("not a folder")
     assert _train(_tiny_train_argv(demos, afile, 1)) == 2
-    assert f"--out {afile} is a file" in capsys.readouterr().err
+    assert f"--out: {afile} is a file" in capsys.readouterr().err
     ro = tmp_path / "ro"
     ro.mkdir()
-    real_access = os.access  # as root every folder is writable: a user's view of one that is not
-    monkeypatch.setattr(os, "access", lambda p, m: False if Path(p) == ro else real_access(p, m))
+    real_mkstemp = tempfile.mkstemp  # as root every folder is writable: a user's view of one
+
+    def mkstemp(*args, dir=None, **kw):
+        if Path(dir) == ro:
+            raise PermissionError(13, "Permission denied")
+        return real_mkstemp(*args, dir=dir, **kw)
+
+    monkeypatch.setattr(tempfile, "mkstemp", mkstemp)
     assert _train(_tiny_train_argv(demos, ro, 1)) == 2
-    assert f"--out {ro}: no permission to write" in capsys.readouterr().err
+    assert f"--out: cannot make a file in {ro} (Permission denied)" in capsys.readouterr().err
+    assert _train(_tiny_train_argv(demos, "/proc/zipdpl-run", 1)) == 2  # root may, /proc not
+    assert "--out: cannot make /proc/zipdpl-run: cannot make a file in /proc" in (
+        capsys.readouterr().err
+    )
 
 
 def test_a_release_path_that_is_a_folder_is_refused_before_training(demos, tmp_path, capsys):
@@ -1110,3 +1121,67 @@ def test_evaluate_and_fit_refusals_name_the_flags(argv, flag, monkeypatch, capsy
     with pytest.raises(SystemExit) as e:
         fit_mod.main(["--checkpoint", str(SHIPPED), *argv])
     assert e.value.code == 2 and flag in capsys.readouterr().err
+
+
+# ---- the ablation's commands and the studies refuse their inputs before any run -------------
+
+
+def test_reproduce_and_sweep_refuse_their_folders_and_demos_before_any_run(
+    demos, tmp_path, monkeypatch, capsys
+):
+    """A file as --out, --runs or --data, demos that no run could read, and --threads 0 are
+    refused before the first run, naming the flag (they were a traceback in every run)."""
+    import zipdpl.sweep as sweep_mod
+
+    monkeypatch.setattr(reproduce_mod, "train_and_evaluate", _refuse("training"))
+    monkeypatch.setattr(sweep_mod, "run_job", _refuse("training"))
+    afile = tmp_path / "afile"
+    afile.write_text("junk")
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    (broken / "demo.npz").write_text("junk")
+    base = ["--models", "D", "--seeds", "0", "--setting", "fast"]
+    for argv, named in (
+        (["--data", str(demos), "--out", str(afile)], f"--out: {afile} is a file"),
+        (["--data", str(afile), "--out", str(tmp_path / "r")], f"--data: {afile} is a file"),
+        (["--data", str(broken), "--out", str(tmp_path / "r")], "demo.npz: not a readable demo"),
+    ):
+        assert reproduce_mod.main([*base, *argv]) == 2
+        assert named in capsys.readouterr().err
+    base = ["--variant", "D+num_points=4", "--seeds", "0", "--data", str(demos)]
+    base += ["--rows", str(tmp_path / "rows"), "--table", str(tmp_path / "t.md")]
+    for argv, named in (
+        (["--threads", "0"], "--threads: expected None or an integer >= 1, got 0"),
+        (["--runs", str(afile)], f"--runs: {afile} is a file"),
+        (["--data", str(broken)], "demo.npz: not a readable demo"),
+    ):
+        assert sweep_mod.main([*base, *argv]) == 2
+        assert named in capsys.readouterr().err
+
+
+def test_a_switch_of_the_model_takes_true_or_false_only(capsys):
+    """A bool field given another value ("foo" from --set, 1) is refused: it read as True."""
+    from zipdpl.model import ModelConfig
+
+    for value in ("foo", 1, None):
+        with pytest.raises(
+            ValueError, match=f"heatmap_weighting: expected True or False, got {value!r}"
+        ):
+            ModelConfig(heatmap_weighting=value)
+    assert ModelConfig(heatmap_weighting=False).heatmap_weighting is False
+    with pytest.raises(SystemExit):
+        config_from_args(["--set", "use_smt=maybe"])
+    assert "--set use_smt=maybe: expected True or False, got 'maybe'" in capsys.readouterr().err
+
+
+def test_a_warmup_as_long_as_a_trial_and_a_negative_seed_are_refused(monkeypatch, capsys):
+    import zipdpl.sim
+    from zipdpl.research import alone
+
+    monkeypatch.setattr(zipdpl.sim, "UnzipEnv", _refuse("the simulator"))
+    assert evaluate_mod.main(["--stand-still", "--warmup", "200"]) == 2
+    assert "--warmup: expected fewer than a trial's 200 ticks, got 200" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="warmup_ticks: expected fewer than a trial's 200"):
+        demo_mod.demo(SHIPPED, "not-made", warmup_ticks=500)
+    with pytest.raises(ValueError, match="seed: expected an integer >= 0, got -1"):
+        alone.train_on("not-read.pt", ["lstm"], seed=-1)

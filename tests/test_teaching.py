@@ -93,6 +93,32 @@ def test_bad_folders_are_named(tmp_path, capsys):
         teaching.solve_notebook(nb, teaching.solutions())
 
 
+def test_copies_never_replace_their_notebooks_and_a_broken_file_is_named(tmp_path, capsys):
+    """solve and strip refuse to write over the notebooks they copy (their outputs would be
+    lost) and a file as their folder; a file that is not a notebook is named, and graded as an
+    error beside the others."""
+    src = tmp_path / "nbs"
+    src.mkdir()
+    shutil.copy(teaching.NOTEBOOKS / QUICK[0], src / QUICK[0])
+    before = (src / QUICK[0]).read_bytes()
+    for argv in (["strip", str(src), str(src)], ["solve", f"{src}/.", "--notebooks", str(src)]):
+        assert main(["exercises", *argv]) == 2
+        assert "the folder of the notebooks themselves" in capsys.readouterr().err
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    assert main(["exercises", "strip", str(src), str(afile)]) == 2
+    assert f"out: {afile} is a file" in capsys.readouterr().err
+    assert (src / QUICK[0]).read_bytes() == before
+    (src / "02_broken.ipynb").write_text("junk\n")
+    assert main(["exercises", "strip", str(src), str(tmp_path / "copies")]) == 2
+    err = capsys.readouterr().err
+    assert f"{src / '02_broken.ipynb'}: not a notebook nbformat can read" in err
+    assert not (tmp_path / "copies").exists()  # every notebook read before the first write
+    (rows,) = [teaching.grade_notebook(src / "02_broken.ipynb")]
+    assert rows["error"].startswith(f"{src / '02_broken.ipynb'}: not a notebook")
+    assert (rows["pass"], rows["fail"], rows["not done"]) == (0, 0, 0)
+
+
 def _bound(tree) -> set:
     """Names a piece of code binds: imports, functions, classes, assignments, loop targets."""
     names = set()

@@ -69,13 +69,30 @@ def check_writable(name: str, path) -> Path:
     results go there; nothing is created."""
     path = Path(path)
     if path.is_dir():
-        raise ValueError(f"{name}: {path} is a folder; expected a file name, e.g. {path}/out.json")
+        example = {"--csv": "out.csv", "--release": "model.pt", "--table": "table.md"}
+        raise ValueError(
+            f"{name}: {path} is a folder; expected a file name, e.g. "
+            f"{path}/{example.get(name, 'out.json')}"
+        )
     folder = _nearest_existing(path.parent)
     if not folder.is_dir():
         raise ValueError(f"{name}: cannot write {path}: {folder} is a file, not a folder")
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise ValueError(f"{name}: cannot write {path}: no permission to write in {folder}")
+    why = cannot_write_in(folder)
+    if why:
+        raise ValueError(f"{name}: cannot write {path}: {why}")
     return path
+
+
+def cannot_write_in(folder: Path) -> str | None:
+    """Why no new file can be made in the existing ``folder``, or None where one can. A file is
+    made and deleted there: permission bits alone pass a root user, a read-only mount or /proc."""
+    try:
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".zipdpl-probe-")
+    except OSError as e:
+        return f"cannot make a file in {folder} ({e.strerror})"
+    os.close(fd)
+    os.unlink(probe)
+    return None
 
 
 def _nearest_existing(path: Path) -> Path:
@@ -95,8 +112,11 @@ def check_folder(name: str, path) -> Path:
     folder = _nearest_existing(path)
     if not folder.is_dir():
         raise ValueError(f"{name}: cannot make the folder {path}: {folder} is a file")
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise ValueError(f"{name}: cannot write in {path}: no permission to write in {folder}")
+    why = cannot_write_in(folder)
+    if why:
+        raise ValueError(
+            f"{name}: {why}" if folder == path else f"{name}: cannot make {path}: {why}"
+        )
     return path
 
 

@@ -46,6 +46,7 @@ import torch
 
 from zipdpl.atomic import check_writable, write_text
 from zipdpl.checks import check_int
+from zipdpl.cli import as_flag, parser_flags
 from zipdpl.model import VARIANTS, DeepPredictiveModel, ModelOutput, count_parameters
 from zipdpl.perf import keep_freed_memory
 
@@ -361,7 +362,7 @@ def main(argv=None) -> int:
             try:
                 check_writable("--json", args.json)
             except ValueError as e:
-                parser.error(str(e))
+                parser.error(as_flag(str(e), parser_flags(parser)))
         _write_json(args.json, sim_bench.run(rest))
         return 0
     if rest:
@@ -369,7 +370,7 @@ def main(argv=None) -> int:
     try:
         check_args(args)  # every flag, before minutes of benchmarks
     except ValueError as e:
-        parser.error(str(e))
+        parser.error(as_flag(str(e), parser_flags(parser)))
     try:
         if args.what == "all":
             return _bench_all(args, parser)
@@ -398,7 +399,7 @@ def main(argv=None) -> int:
         else:
             r = _bench_model(args)
     except ValueError as e:
-        print(f"zipdpl bench: {e}", file=sys.stderr)
+        print(f"zipdpl bench: {as_flag(str(e), parser_flags(parser))}", file=sys.stderr)
         return 2
     _write_json(args.json, r)
     return 0

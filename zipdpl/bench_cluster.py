@@ -29,6 +29,7 @@ from pathlib import Path
 
 from zipdpl.atomic import check_writable, write_text
 from zipdpl.checks import check_int
+from zipdpl.cli import as_flag, parser_flags
 
 TIMING_KEYS = ("train_s", "eval_s", "run")  # a row's fields that differ between two runs
 
@@ -154,6 +155,8 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     try:
         check_int("--tasks", a.tasks)
+        for s in a.seeds:  # before the overhead's bench, not after it
+            check_int("--seeds", s, 0, what="(training seeds)")
         if a.json:
             check_writable("--json", a.json)
         r = bench_overhead(a.tasks)
@@ -163,7 +166,7 @@ def main(argv=None) -> int:
             print_report(x)
             r["ablation"] = x
     except ValueError as e:
-        print(f"zipdpl bench cluster: {e}", file=sys.stderr)
+        print(f"zipdpl bench cluster: {as_flag(str(e), parser_flags(p))}", file=sys.stderr)
         return 2
     if a.json:
         write_text(a.json, json.dumps(r, indent=2))

@@ -117,6 +117,11 @@ def load_checkpoint(path, map_location="cpu") -> dict:
     """Read a checkpoint safely (``weights_only=True``: no code runs) and check its contents
     (``check_contents``)."""
     path = Path(path)
+    if path.is_dir():
+        found = " (it holds a run's checkpoint.pt)" if (path / "checkpoint.pt").is_file() else ""
+        raise ValueError(
+            f"{path}: a folder{found}; expected a checkpoint file, e.g. {path}/checkpoint.pt"
+        )
     if not path.is_file():
         raise ValueError(f"{path}: no such checkpoint file")
     if not zipfile.is_zipfile(path):  # torch.save writes a zip archive

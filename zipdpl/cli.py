@@ -53,6 +53,14 @@ def as_flag(message: str, flags: dict[str, str]) -> str:
     return message
 
 
+def parser_flags(parser, **more) -> dict[str, str]:
+    """{dest: its flag} for the optional arguments of an argparse ``parser`` (its longest name),
+    and ``more`` ({parameter: flag} where a function's parameter is not the flag's dest): what
+    ``as_flag`` needs to name the flag of a command's refusal."""
+    flags = {a.dest: max(a.option_strings, key=len) for a in parser._actions if a.option_strings}
+    return {**flags, **more}
+
+
 def _converter(tp, default):
     """A function str -> value for a field annotated ``tp`` (None where the type is unknown)."""
     optional = False
@@ -65,6 +73,8 @@ def _converter(tp, default):
 
         def conv(s):
             return tuple(kind(x) for x in s.split(","))
+
+        conv.__name__ = f"comma-separated {kind.__name__}"  # argparse's "invalid ... value"
     elif tp in (int, float, str):
         conv = tp
     else:

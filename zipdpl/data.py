@@ -194,6 +194,11 @@ MARGIN = 0.1
 loop, the robot may go slightly beyond the demos, and sigmoid outputs cannot reach 0 or 1."""
 
 
+COLLECTING = "COLLECTING"
+"""The file that ``collect`` keeps in its folder while it runs (zipdpl/sim/collect.py): a folder
+that holds it is an interrupted collect, not a set of demos to train on."""
+
+
 def demo_files(folder) -> tuple[list[Path], list[Path]]:
     """(demo files, stale temporary files) in ``folder``, each sorted: ``*.npz`` apart from what
     an interrupted atomic write left behind (zipdpl/atomic.py)."""
@@ -224,6 +229,12 @@ def find_demos(folder) -> list[Path]:
         raise ValueError(
             f"{folder}: no demo files (*.npz) in this folder; record some with: python -m zipdpl "
             f"collect --out {folder}"
+        )
+    if (folder / COLLECTING).exists():
+        raise ValueError(
+            f"{folder}: an interrupted collect ({len(files)} demos of "
+            f"{(folder / COLLECTING).read_text().strip()}): continue it with the same collect "
+            "command (it keeps these), then train"
         )
     return files
 

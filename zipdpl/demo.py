@@ -31,6 +31,7 @@ import numpy as np
 from zipdpl.atomic import atomic_path, check_folder, write_text
 from zipdpl.checkpoint import SHIPPED
 from zipdpl.checks import check_int, check_seed
+from zipdpl.cli import as_flag, parser_flags
 from zipdpl.fastmode import flag_or_pick
 from zipdpl.sim.bag_states import BAG_STATES
 from zipdpl.sim.env import CONTROL_HZ
@@ -167,14 +168,16 @@ def demo(
 ) -> dict:
     """Run the model's three trials and the expert's, and write the files; returns
     {"trials": {state: summary}, "expert": {state: summary}, "files": [paths]}."""
-    from zipdpl.policy import WARMUP_TICKS, Policy
+    from zipdpl.policy import WARMUP_TICKS, Policy, check_trial_warmup
     from zipdpl.sim import UnzipEnv
+    from zipdpl.sim.env import EPISODE_TICKS
     from zipdpl.sim.expert import ScriptedExpert
 
     check_seed("seed", seed)
+    warmup_ticks = WARMUP_TICKS if warmup_ticks is None else warmup_ticks
+    check_trial_warmup(warmup_ticks, EPISODE_TICKS)
     out = check_folder("out", out)
     out.mkdir(parents=True, exist_ok=True)
-    warmup_ticks = WARMUP_TICKS if warmup_ticks is None else warmup_ticks
     policy = Policy.from_checkpoint(checkpoint, warmup_ticks=warmup_ticks)
     print(
         f"model {policy.name}; "
@@ -245,7 +248,8 @@ def main(argv: list[str] | None = None) -> int:
             a.checkpoint, a.out, a.seed, max_ticks, html=not a.no_html, warmup_ticks=a.warmup
         )
     except ValueError as e:
-        print(f"zipdpl demo: {e}", file=sys.stderr)
+        flags = parser_flags(p, warmup_ticks="--warmup", max_ticks="--max-ticks")
+        print(f"zipdpl demo: {as_flag(str(e), flags)}", file=sys.stderr)
         return 2
     ok = sum(s["success"] for s in res["trials"].values())
     ok_expert = sum(s["success"] for s in res["expert"].values())

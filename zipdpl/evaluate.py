@@ -53,7 +53,7 @@ from zipdpl.cli import as_flag
 from zipdpl.fastmode import flag_or_pick
 from zipdpl.jobs import JobsFailed, add_cluster_argument
 from zipdpl.sim.bag_states import BAG_STATES, check_states
-from zipdpl.sim.env import SCENE_VERSION
+from zipdpl.sim.env import EPISODE_TICKS, SCENE_VERSION
 from zipdpl.sim.rollout import OUTCOMES, outcome_counts, run_episode
 
 DEFAULT_SEED = 1000  # demos are collected from seed 0 up; evaluation seeds start well above them
@@ -137,7 +137,7 @@ def evaluate(
     ``cluster``: run the trials as Ray tasks ("auto", "ray://HOST:PORT", "HOST:PORT";
     zipdpl/jobs.py, docs/cluster.md) instead of in ``workers`` local processes."""
     from zipdpl.checkpoint import checkpoint_name, load_checkpoint
-    from zipdpl.policy import WARMUP_TICKS, Policy
+    from zipdpl.policy import WARMUP_TICKS, Policy, check_trial_warmup
 
     warmup_ticks = WARMUP_TICKS if warmup_ticks is None else warmup_ticks
 
@@ -145,7 +145,7 @@ def evaluate(
     check_int("workers", workers)
     check_int("seed", seed, 0)
     check_int("max_ticks", max_ticks, 1, none=True, what="ticks")
-    check_int("warmup_ticks", warmup_ticks, 0, what="ticks")
+    check_trial_warmup(warmup_ticks, EPISODE_TICKS)
     states = check_states(states)
     controller = checkpoint if hasattr(checkpoint, "act") else None
     if policy_wrapper is not None:

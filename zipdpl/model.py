@@ -200,6 +200,10 @@ class ModelConfig:
     per tick (0.045 of the span, joint 5) and room to pull a noisy input back."""
 
     def __post_init__(self):
+        for f in fields(self):  # a switch is True or False: "foo" from a --set would read as True
+            value = getattr(self, f.name)
+            if f.type in (bool, "bool") and not isinstance(value, bool):
+                raise ValueError(f"{f.name}: expected True or False, got {value!r}")
         for name in ("image_size", "num_points", "joints", "hidden", "bins", "tactile_features"):
             check_positive_int(name, getattr(self, name))
         check_int("bins", self.bins, 2)

@@ -54,6 +54,18 @@ from zipdpl.model import DeepPredictiveModel
 WARMUP_TICKS = 0  # see the module docstring (the warm-up)
 
 
+def check_trial_warmup(warmup_ticks: int, ticks: int) -> int:
+    """Refuse a warm-up of a trial of ``ticks`` ticks that is not an integer >= 0 or that holds
+    the robot still for the whole trial (``evaluate``'s and ``demo``'s trials)."""
+    check_int("warmup_ticks", warmup_ticks, 0, what="ticks")
+    if warmup_ticks >= ticks:
+        raise ValueError(
+            f"warmup_ticks: expected fewer than a trial's {ticks} ticks, got {warmup_ticks} (the "
+            "robot would hold still for the whole trial)"
+        )
+    return warmup_ticks
+
+
 def _offset(command_offset) -> torch.Tensor:
     """The command offset as an (8,) float32 tensor (zeros for None)."""
     if command_offset is None:

@@ -38,9 +38,10 @@ from pathlib import Path
 import numpy as np
 
 import zipdpl
-from zipdpl.atomic import write_text
+from zipdpl.atomic import check_folder, write_text
 from zipdpl.checks import check_int
-from zipdpl.data import demo_files
+from zipdpl.cli import as_flag, parser_flags
+from zipdpl.data import COLLECTING, DemoDataset, demo_files, find_demos
 from zipdpl.experiment import (
     PAPER_LOAD,
     PAPER_SUCCESS,
@@ -144,6 +145,7 @@ def reproduce(
     setting = setting or zipdpl.pick("paper", "fast")
     if setting not in SETTINGS:
         raise ValueError(f"setting: expected one of {sorted(SETTINGS)}, got {setting!r}")
+    check_folder("out", out)
     pool = backend(cluster, jobs)  # a bad --cluster is refused here, before any work
     auto = destinations(setting, out)
     rows_dir, checkpoints_dir, doc, chart = (
@@ -161,11 +163,13 @@ def reproduce(
                 if (Path(rows_dir) / f"{m}_s{seed}.json").exists():
                     read_row(Path(rows_dir) / f"{m}_s{seed}.json")
     t0 = time.time()
-    if not demo_files(data)[0]:
+    if not demo_files(data)[0] or (Path(data) / COLLECTING).exists():  # none, or interrupted
         from zipdpl.sim.collect import collect
 
+        check_folder("data", data)  # a file, or a folder it cannot write in: not "out"
         print(f"no demos in {data}: collecting the paper's 36 (python -m zipdpl collect)")
         collect(36, Path(data), seed=0, progress_bar=progress_bar)
+    DemoDataset(find_demos(data))  # demos no run could train on: refused before the runs
     # what a row was made with beyond the setting ({} for the setting's defaults), as JSON holds it
     protocol = {"overrides": dict(overrides or {}), **experiment_kw}
     protocol = json.loads(json.dumps(protocol, default=str)) if any(protocol.values()) else {}
@@ -608,7 +612,7 @@ def main(argv=None) -> int:
                 print(tables_markdown(rows))
                 print(f"rows in {where['rows_dir']} (data/sample and docs/results.md left alone)")
     except ValueError as e:
-        print(f"reproduce: {e}", file=sys.stderr)
+        print(f"reproduce: {as_flag(str(e), parser_flags(p))}", file=sys.stderr)
         return 2
     except JobsFailed as e:
         print(f"reproduce: {e}", file=sys.stderr)

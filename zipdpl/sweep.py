@@ -30,8 +30,10 @@ from dataclasses import fields, replace
 from pathlib import Path
 
 import zipdpl
-from zipdpl.atomic import check_writable, write_text
+from zipdpl.atomic import check_folder, check_writable, write_text
 from zipdpl.checks import check_int
+from zipdpl.cli import as_flag, parser_flags
+from zipdpl.data import DemoDataset, find_demos
 from zipdpl.experiment import (
     BASELINE,
     RUNS,
@@ -122,6 +124,11 @@ def sweep(
         check_int("seeds", s, 0, what="(training seeds)")
     check_int("jobs", jobs)
     check_int("workers", workers)
+    if threads != "auto":
+        check_int("threads", threads, 1, none=True)
+    check_folder("runs", runs)
+    if rows_dir is not None:
+        check_folder("rows", rows_dir)
     setting = setting or zipdpl.pick("class", "fast")
     if setting not in SETTINGS:
         raise ValueError(f"setting: expected one of {sorted(SETTINGS)}, got {setting!r}")
@@ -144,6 +151,7 @@ def sweep(
         check_writable("--table", table)
     pool = backend(cluster, jobs)  # a bad --cluster is refused here, before any work
     data = default_demos(data)
+    DemoDataset(find_demos(data))  # demos no run could train on: refused before the runs
     changes = {k: v for k, v in train_kw.items() if k != "trials"}  # as run folders name them
     want = dict(setting=setting, epochs=train_kw.get("epochs") or SETTINGS[setting].epochs)
     want["trials_per_state"] = train_kw.get("trials") or SETTINGS[setting].trials
@@ -305,7 +313,7 @@ def main(argv=None) -> int:
             workers=a.workers,
         )
     except ValueError as e:
-        print(f"sweep: {e}", file=sys.stderr)
+        print(f"sweep: {as_flag(str(e), parser_flags(p))}", file=sys.stderr)
         return 2
     except JobsFailed as e:
         print(f"sweep: {e}", file=sys.stderr)

@@ -141,15 +141,35 @@ def _notebooks(folder) -> list[Path]:
     return paths
 
 
-def transform(src, dst, how) -> list[tuple[str, int]]:
-    """Write each notebook of ``src`` to ``dst`` through ``how(nb) -> count``."""
+def read_notebook(path):
+    """The notebook at ``path`` (nbformat 4); a file that is not one is refused, naming it."""
     import nbformat
 
-    dst = Path(dst)
+    try:
+        return nbformat.read(str(path), as_version=4)
+    except (OSError, UnicodeDecodeError) as e:
+        raise ValueError(f"{path}: cannot read it ({e})") from None
+    except Exception as e:  # nbformat's NotJSONError, a validation error, a missing key
+        first = str(e).strip().splitlines()[0][:200] if str(e).strip() else type(e).__name__
+        raise ValueError(f"{path}: not a notebook nbformat can read ({first})") from None
+
+
+def transform(src, dst, how) -> list[tuple[str, int]]:
+    """Write each notebook of ``src`` to ``dst`` through ``how(nb) -> count``. ``dst`` may not be
+    ``src``: the copies would replace the notebooks they are made from."""
+    from zipdpl.atomic import check_folder
+
+    dst = check_folder("out", dst)
+    if dst.exists() and Path(src).resolve() == dst.resolve():
+        raise ValueError(
+            f"out: {dst} is the folder of the notebooks themselves ({src}); the copies would "
+            "replace them (their outputs lost): expected another folder"
+        )
+    paths = _notebooks(src)
+    notebooks = [(path, read_notebook(path)) for path in paths]  # every one read before a write
     dst.mkdir(parents=True, exist_ok=True)
     done = []
-    for path in _notebooks(src):
-        nb = nbformat.read(str(path), as_version=4)
+    for path, nb in notebooks:
         n = how(nb)
         _write(nb, dst / path.name)
         done.append((path.name, n))
@@ -174,12 +194,20 @@ def grade_notebook(path, timeout: int = 1200) -> dict:
     """Run ``path`` top to bottom in the fast mode (its own folder as the working directory) and
     return {"notebook", "checks": check_lines, "error": the first error outside a check or
     None, "pass", "fail", "not done"}."""
-    import nbformat
     from jupyter_client.manager import AsyncKernelManager
     from nbclient import NotebookClient
     from nbclient.exceptions import CellExecutionError, CellTimeoutError, DeadKernelError
 
-    nb = nbformat.read(str(path), as_version=4)
+    try:
+        nb = read_notebook(path)
+    except ValueError as e:  # one student's broken file: graded as such, the others go on
+        return dict(
+            notebook=Path(path).name,
+            checks=[],
+            error=str(e),
+            exercises=0,
+            **{"pass": 0, "fail": 0, "not done": 0},
+        )
     env = {**os.environ, "ZIPDPL_FAST": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     error = None
     with tempfile.TemporaryDirectory() as sockets:
@@ -264,10 +292,8 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     try:
         if a.what == "list":
-            import nbformat
-
             for path in _notebooks(NOTEBOOKS):
-                nb = nbformat.read(str(path), as_version=4)
+                nb = read_notebook(path)
                 for i, name in exercise_cells(nb):
                     print(f"{path.name}  cell {i}: {name}")
         elif a.what == "solve":

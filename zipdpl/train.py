@@ -49,7 +49,7 @@ import torch
 from tqdm import tqdm
 
 import zipdpl
-from zipdpl.atomic import atomic_path, write_text
+from zipdpl.atomic import atomic_path, cannot_write_in, check_folder, write_text
 from zipdpl.checkpoint import (
     RUN_CHECKPOINT,
     averaged_epochs,
@@ -272,7 +272,7 @@ def train(
     """
     hooks = Hooks() if hooks is None else hooks
     check_config(tc)
-    out = Path(tc.out)
+    out = check_folder("--out", tc.out)  # before the lock makes it
     with run_lock(out):  # one training writes a run folder at a time (zipdpl/runlock.py)
         _check_writable(out)
         ckpt_path, log_path = out / RUN_CHECKPOINT, out / LOG
@@ -418,8 +418,9 @@ def check_config(tc: TrainConfig):
 
 
 def _check_writable(out: Path):
-    if not os.access(out, os.W_OK | os.X_OK):
-        raise ValueError(f"--out {out}: no permission to write in this folder")
+    why = cannot_write_in(out)
+    if why:
+        raise ValueError(f"--out {out}: {why}")
 
 
 def _setup(tc: TrainConfig) -> torch.device:

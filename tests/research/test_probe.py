@@ -129,7 +129,7 @@ def test_the_command_prints_and_writes_the_probes(ckpt, tmp_path, capsys):
     for bad, match in (
         (["--seed", "1"], "overlap the fitting seeds"),
         (["--grid", "5"], "grid: the attention maps are 16 x 16 cells"),
-        (["--fit-trials", "2"], "fit_trials"),
+        (["--fit-trials", "2"], "--fit-trials: expected an integer >= 3"),
         (["--states", "iv"], "unknown bag_state 'iv'"),
     ):
         with pytest.raises(SystemExit):

@@ -127,6 +127,39 @@ def test_collect_command_writes_valid_demos(tmp_path, capsys):
     assert demo["progress"][-1] >= 0.98
 
 
+def test_an_interrupted_collect_is_continued_and_never_trained_on_or_mixed(tmp_path, capsys):
+    """A collect killed after its first demo leaves its COLLECTING file: training refuses the
+    folder, the same command keeps the demo and writes the rest (the bytes of an uninterrupted
+    run's), another command, or another folder of demos, is refused before any episode."""
+    from zipdpl.data import COLLECTING, find_demos
+
+    whole = tmp_path / "whole"
+    assert collect.main(["--n", "2", "--out", str(whole), "--seed", "0"]) == 0
+    names = sorted(p.name for p in whole.glob("*.npz"))
+    assert len(names) == 2 and not (whole / COLLECTING).exists()
+    assert find_demos(whole) == sorted(whole.glob("*.npz"))
+    cut = tmp_path / "cut"  # what a kill after the first demo leaves
+    cut.mkdir()
+    (cut / names[0]).write_bytes((whole / names[0]).read_bytes())
+    (cut / COLLECTING).write_text('{"n": 2, "seed": 0}')
+    with pytest.raises(ValueError, match="an interrupted collect .1 demos.*same collect command"):
+        find_demos(cut)
+    for argv in (["--n", "3", "--seed", "0"], ["--n", "2", "--seed", "1"]):
+        with pytest.raises(SystemExit):
+            collect.main([*argv, "--out", str(cut)])
+        err = capsys.readouterr().err
+        assert f"--out: {cut} holds an interrupted collect of {{'n': 2, 'seed': 0}}" in err
+    assert collect.main(["--n", "2", "--out", str(cut), "--seed", "0"]) == 0
+    assert "kept the 1 demos of an interrupted collect, 1 to go" in capsys.readouterr().out
+    assert sorted(p.name for p in cut.glob("*.npz")) == names and not (cut / COLLECTING).exists()
+    assert all((cut / n).read_bytes() == (whole / n).read_bytes() for n in names)
+    for argv in (["--n", "2", "--seed", "0"], ["--n", "3", "--seed", "0"]):  # a finished folder
+        with pytest.raises(SystemExit):
+            collect.main([*argv, "--out", str(whole)])
+        assert "holds 2 demo file(s) already" in capsys.readouterr().err
+    assert sorted(p.name for p in whole.glob("*.npz")) == names
+
+
 def test_committed_sample_demos_are_successes_on_this_scene():
     """Each committed demo (data/sample/demos/, what the notebooks and the shipped models train
     on) is a trial the expert won, recorded on the simulator's current scene version, and is the

@@ -31,6 +31,7 @@ import sys
 from pathlib import Path
 
 from zipdpl.checks import check_int
+from zipdpl.cli import as_flag, parser_flags
 from zipdpl.research.part_lr import part_names, part_parameters
 
 TERMS = ("image", "tactile", "points", "joints")  # g_i, g_p, g_f, g_a as the trainer logs them
@@ -104,6 +105,7 @@ def train_on(checkpoint, modules, epochs: int = 20, data=None, seed: int = 0) ->
     from zipdpl.train import LOG, _datasets, _setup, read_log
 
     check_int("epochs", epochs, 1, what="epochs")
+    check_int("seed", seed, 0)
     ckpt = load_checkpoint(checkpoint)
     tc = run_config(ckpt, checkpoint, data)
     names = part_names(modules)
@@ -153,7 +155,7 @@ def main(argv=None) -> int:
             check_writable("--json", a.json)
         res = train_on(a.checkpoint, a.modules, a.epochs, a.data, a.seed)
     except (ValueError, FileNotFoundError) as e:
-        p.error(str(e))
+        p.error(as_flag(str(e), parser_flags(p)))
     print(format_alone(res))
     if a.json:
         from zipdpl.atomic import write_text

@@ -41,6 +41,7 @@ from tqdm import tqdm
 
 from zipdpl.atomic import check_folder
 from zipdpl.checks import check_int, check_number, check_seed
+from zipdpl.cli import as_flag, parser_flags
 from zipdpl.data import save_demo
 from zipdpl.policy import Policy
 from zipdpl.sim.bag_states import BAG_STATES
@@ -179,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         rows = collect_blended(a.checkpoint, a.n, a.out, a.seed, a.beta, a.labels)
     except ValueError as e:
-        p.error(str(e))
+        p.error(as_flag(str(e), parser_flags(p)))
     print_summary(rows, a.out, t)
     return 0
 

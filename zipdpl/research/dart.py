@@ -34,6 +34,7 @@ import time
 from functools import partial
 from pathlib import Path
 
+from zipdpl.cli import as_flag, parser_flags
 from zipdpl.research.blend import blended_rollout, print_summary, save_rollouts
 from zipdpl.research.noise import NoisyCommands, check_noise
 from zipdpl.sim.env import UnzipEnv
@@ -65,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         rows = collect_dart(a.n, a.out, a.seed, a.noise)
     except ValueError as e:
-        p.error(str(e))
+        p.error(as_flag(str(e), parser_flags(p)))
     print_summary(rows, a.out, t)
     return 0
 

@@ -22,6 +22,7 @@ import time
 import numpy as np
 
 from zipdpl.checks import check_number
+from zipdpl.cli import as_flag, parser_flags
 from zipdpl.sim.bag_states import BAG_STATES
 from zipdpl.sim.env import UnzipEnv
 from zipdpl.sim.expert import ScriptedExpert
@@ -110,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
         for std in a.noise:
             check_noise(std)
     except ValueError as e:
-        p.error(str(e))
+        p.error(as_flag(str(e), parser_flags(p)))
     if a.workers < 1:
         p.error(f"--workers: expected an integer >= 1, got {a.workers}")
     seeds = list(range(a.seeds))

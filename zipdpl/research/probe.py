@@ -35,6 +35,7 @@ import sys
 import numpy as np
 
 from zipdpl.checks import check_int, check_positive_float
+from zipdpl.cli import as_flag, parser_flags
 from zipdpl.sim.bag_states import BAG_STATES, check_bag_state
 
 AHEAD = 0.04  # m: the probe's look-ahead along the teeth (about a second of the pull)
@@ -244,7 +245,7 @@ def main(argv: list[str] | None = None) -> int:
             a.states.split(","),
         )
     except (ValueError, FileNotFoundError) as e:
-        p.error(str(e))
+        p.error(as_flag(str(e), parser_flags(p)))
     print(format_probe(res))
     if a.json:
         from zipdpl.atomic import write_text

@@ -17,6 +17,7 @@ import mujoco
 import numpy as np
 
 from zipdpl.checks import check_int
+from zipdpl.cli import as_flag, parser_flags
 from zipdpl.sim.env import CONTROL_HZ, EPISODE_TICKS, UnzipEnv
 
 
@@ -101,7 +102,7 @@ def run(argv: list[str] | None = None) -> dict:
     try:
         check_int("--episodes", a.episodes)
     except ValueError as e:
-        p.error(str(e))
+        p.error(as_flag(str(e), parser_flags(p)))
     r = bench(a.episodes)
     print_report(r, a.episodes)
     return r

@@ -9,9 +9,15 @@ the zipper early the episode ends with success, and the last frame is held for t
 (the robot stands still with the bag open), so that every sequence has the paper's fixed length.
 Only successful demos are kept: a failed seed is skipped and the next seed is tried. Files are
 ``demo_{k:03d}_{state}_seed{seed}.npz`` (format: zipdpl/data.py).
+
+While it runs, the folder holds ``COLLECTING`` (the command's n and seed): an interrupted collect
+is continued by the same command (the demos written are kept), and no training reads a folder
+that holds it (zipdpl/data.py). A folder of other demos is refused, not mixed with new ones.
 """
 
 import argparse
+import json
+import re
 import sys
 import time
 from pathlib import Path
@@ -19,9 +25,9 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from zipdpl.atomic import check_folder
+from zipdpl.atomic import check_folder, write_text
 from zipdpl.checks import check_int, check_seed
-from zipdpl.data import save_demo
+from zipdpl.data import COLLECTING, demo_files, save_demo
 from zipdpl.sim.bag_states import BAG_STATES
 from zipdpl.sim.env import EPISODE_TICKS, SCENE_VERSION, UnzipEnv
 from zipdpl.sim.expert import ScriptedExpert
@@ -63,6 +69,43 @@ def demo_fields(r: dict) -> dict:
 
 
 MAX_TRIES = 3  # seeds tried in a row for one demo before the expert is declared broken
+DEMO_NAME = re.compile(r"demo_(\d{3})_(i|ii|iii)_seed(\d+)\.npz")
+
+
+def _kept_demos(out: Path, n: int, seed: int) -> list[tuple[Path, int]]:
+    """The demos of an interrupted ``collect(n, out, seed)`` in ``out`` ((path, seed) for k = 0,
+    1, ...), which the same command keeps; [] for a new or empty folder. Any other demos are
+    refused: a folder of another collection, or of demos from elsewhere, is not added to."""
+    files = demo_files(out)[0] if out.is_dir() else []
+    marker = out / COLLECTING
+    if not files and not marker.exists():
+        return []
+    this = {"n": n, "seed": seed}
+    if marker.exists():
+        try:
+            began = json.loads(marker.read_text())
+        except ValueError:
+            began = None
+        if began != this:
+            raise ValueError(
+                f"out: {out} holds an interrupted collect of {began} (its {COLLECTING} file); "
+                f"this one is {this}: continue it with its --n and --seed, or choose another "
+                "--out"
+            )
+    kept = []
+    for k, path in enumerate(files):
+        m = DEMO_NAME.fullmatch(path.name)
+        if not m or int(m[1]) != k or m[2] != BAG_STATES[k % len(BAG_STATES)] or k >= n:
+            break
+        kept.append((path, int(m[3])))
+    first_ok = not kept or seed <= kept[0][1] < seed + MAX_TRIES
+    if len(kept) < len(files) or not first_ok or not marker.exists():
+        raise ValueError(
+            f"out: {out} holds {len(files)} demo file(s) already ({files[0].name}, ...), not "
+            f"an interrupted collect of --n {n} --seed {seed}; expected an empty or new folder "
+            "(new demos would be mixed with these)"
+        )
+    return kept
 
 
 def collect(
@@ -74,11 +117,16 @@ def collect(
     check_int("max_tries", max_tries, 1)
     check_seed("seed", seed, n * max_tries)
     out = check_folder("out", out)
+    kept = _kept_demos(out, n, seed)
     out.mkdir(parents=True, exist_ok=True)
+    write_text(out / COLLECTING, json.dumps({"n": n, "seed": seed}))
+    paths = [p for p, _ in kept]
+    next_seed = kept[-1][1] + 1 if kept else seed
+    if kept:
+        print(f"{out}: kept the {len(kept)} demos of an interrupted collect, {n - len(kept)} to go")
     env = UnzipEnv()
-    paths, next_seed = [], seed
-    bar = tqdm(total=n, desc="demos", disable=not progress_bar)
-    for k in range(n):
+    bar = tqdm(total=n, initial=len(kept), desc="demos", disable=not progress_bar)
+    for k in range(len(kept), n):
         state = BAG_STATES[k % len(BAG_STATES)]
         for _ in range(max_tries):
             s, next_seed = next_seed, next_seed + 1
@@ -92,6 +140,7 @@ def collect(
         bar.update(1)
     bar.close()
     env.close()
+    (out / COLLECTING).unlink()  # complete: the folder is demos
     return paths
 
 
@@ -105,8 +154,9 @@ def main(argv: list[str] | None = None) -> int:
         check_int("--n", a.n, 1, what="demos")
         check_seed("--seed", a.seed, a.n * MAX_TRIES)
         check_folder("--out", a.out)
+        _kept_demos(a.out, a.n, a.seed)
     except ValueError as e:
-        p.error(str(e))
+        p.error(str(e).replace("out: ", "--out: ", 1))
     t = time.time()
     paths = collect(a.n, a.out, a.seed)
     print(f"wrote {len(paths)} demos to {a.out} in {time.time() - t:.0f} s")
