@@ -1185,3 +1185,14 @@ def test_a_warmup_as_long_as_a_trial_and_a_negative_seed_are_refused(monkeypatch
         demo_mod.demo(SHIPPED, "not-made", warmup_ticks=500)
     with pytest.raises(ValueError, match="seed: expected an integer >= 0, got -1"):
         alone.train_on("not-read.pt", ["lstm"], seed=-1)
+
+
+def test_a_model_of_other_joints_than_the_demos_is_refused_before_training(
+    demos, tmp_path, monkeypatch, capsys
+):
+    import zipdpl.train
+
+    monkeypatch.setattr(zipdpl.train, "DeepPredictiveModel", _refuse("building the model"))
+    assert _train([*_tiny_train_argv(demos, tmp_path / "run", 1), "--set", "joints=3"]) == 2
+    err = capsys.readouterr().err
+    assert f"--set joints=3: the model takes 3 joints, the demos in {demos} have 8" in err

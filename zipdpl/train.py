@@ -441,6 +441,11 @@ def _datasets(tc: TrainConfig) -> tuple:
         raise ValueError(
             f"window: {tc.window} ticks is longer than the demos ({train_set.length} ticks)"
         )
+    joints, demo_joints = tc.model_config().joints, train_set._joints.shape[-1]
+    if joints != demo_joints:
+        raise ValueError(
+            f"joints: the model takes {joints} joints, the demos in {tc.data} have {demo_joints}"
+        )
     other = tc.allow_other_scene
     val_set = DemoDataset(val_files, train_set.bounds, tc.labels, other) if val_files else None
     return train_set, val_set

@@ -130,7 +130,8 @@ def test_collect_command_writes_valid_demos(tmp_path, capsys):
 def test_an_interrupted_collect_is_continued_and_never_trained_on_or_mixed(tmp_path, capsys):
     """A collect killed after its first demo leaves its COLLECTING file: training refuses the
     folder, the same command keeps the demo and writes the rest (the bytes of an uninterrupted
-    run's), another command, or another folder of demos, is refused before any episode."""
+    run's); run again on its finished folder it writes nothing; another seed, fewer demos than
+    the folder holds, or a folder of other demos are refused before any episode."""
     from zipdpl.data import COLLECTING, find_demos
 
     whole = tmp_path / "whole"
@@ -144,20 +145,30 @@ def test_an_interrupted_collect_is_continued_and_never_trained_on_or_mixed(tmp_p
     (cut / COLLECTING).write_text('{"n": 2, "seed": 0}')
     with pytest.raises(ValueError, match="an interrupted collect .1 demos.*same collect command"):
         find_demos(cut)
-    for argv in (["--n", "3", "--seed", "0"], ["--n", "2", "--seed", "1"]):
-        with pytest.raises(SystemExit):
-            collect.main([*argv, "--out", str(cut)])
-        err = capsys.readouterr().err
-        assert f"--out: {cut} holds an interrupted collect of {{'n': 2, 'seed': 0}}" in err
+    with pytest.raises(SystemExit):
+        collect.main(["--n", "2", "--seed", "1", "--out", str(cut)])
+    assert f"--out: {cut} holds 1 demo file(s) ({names[0]}, ...) that are not those of a " in (
+        capsys.readouterr().err
+    )
     assert collect.main(["--n", "2", "--out", str(cut), "--seed", "0"]) == 0
-    assert "kept the 1 demos of an interrupted collect, 1 to go" in capsys.readouterr().out
+    assert "kept the 1 demos written before, 1 to go" in capsys.readouterr().out
     assert sorted(p.name for p in cut.glob("*.npz")) == names and not (cut / COLLECTING).exists()
     assert all((cut / n).read_bytes() == (whole / n).read_bytes() for n in names)
-    for argv in (["--n", "2", "--seed", "0"], ["--n", "3", "--seed", "0"]):  # a finished folder
-        with pytest.raises(SystemExit):
-            collect.main([*argv, "--out", str(whole)])
-        assert "holds 2 demo file(s) already" in capsys.readouterr().err
-    assert sorted(p.name for p in whole.glob("*.npz")) == names
+    stamps = [(whole / n).stat().st_mtime_ns for n in names]
+    assert collect.main(["--n", "2", "--out", str(whole), "--seed", "0"]) == 0  # a notebook rerun
+    assert "kept the 2 demos written before, 0 to go" in capsys.readouterr().out
+    assert [(whole / n).stat().st_mtime_ns for n in names] == stamps  # not written again
+    with pytest.raises(SystemExit):
+        collect.main(["--n", "1", "--out", str(whole), "--seed", "0"])
+    assert "holds 2 demos of a collect with --seed 0, more than --n 1" in capsys.readouterr().err
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "mine.npz").write_bytes((whole / names[0]).read_bytes())
+    with pytest.raises(SystemExit):
+        collect.main(["--n", "2", "--out", str(other), "--seed", "0"])
+    assert "(mine.npz, ...) that are not those of a collect with --seed 0" in (
+        capsys.readouterr().err
+    )
 
 
 def test_committed_sample_demos_are_successes_on_this_scene():

@@ -10,9 +10,10 @@ the zipper early the episode ends with success, and the last frame is held for t
 Only successful demos are kept: a failed seed is skipped and the next seed is tried. Files are
 ``demo_{k:03d}_{state}_seed{seed}.npz`` (format: zipdpl/data.py).
 
-While it runs, the folder holds ``COLLECTING`` (the command's n and seed): an interrupted collect
-is continued by the same command (the demos written are kept), and no training reads a folder
-that holds it (zipdpl/data.py). A folder of other demos is refused, not mixed with new ones.
+While it runs, the folder holds ``COLLECTING`` (the command's n and seed), and no training reads a
+folder that holds it (zipdpl/data.py). The same command continues an interrupted collect: the
+demos that a collect with the same seed wrote are kept (so it also does nothing where they are
+all there, and adds to a shorter collect's). A folder of other demos is refused, not mixed.
 """
 
 import argparse
@@ -73,37 +74,31 @@ DEMO_NAME = re.compile(r"demo_(\d{3})_(i|ii|iii)_seed(\d+)\.npz")
 
 
 def _kept_demos(out: Path, n: int, seed: int) -> list[tuple[Path, int]]:
-    """The demos of an interrupted ``collect(n, out, seed)`` in ``out`` ((path, seed) for k = 0,
-    1, ...), which the same command keeps; [] for a new or empty folder. Any other demos are
-    refused: a folder of another collection, or of demos from elsewhere, is not added to."""
+    """The demos that ``collect(n, out, seed)`` keeps in ``out``, (path, seed) for k = 0, 1, ...:
+    those an earlier collect with the same ``seed`` wrote (an interrupted one, or a shorter one:
+    the same episodes, as the expert and the simulator are deterministic); [] for a new or empty
+    folder. Other demos are refused: a folder of another collection, or of demos from elsewhere,
+    is not added to."""
     files = demo_files(out)[0] if out.is_dir() else []
-    marker = out / COLLECTING
-    if not files and not marker.exists():
-        return []
-    this = {"n": n, "seed": seed}
-    if marker.exists():
-        try:
-            began = json.loads(marker.read_text())
-        except ValueError:
-            began = None
-        if began != this:
-            raise ValueError(
-                f"out: {out} holds an interrupted collect of {began} (its {COLLECTING} file); "
-                f"this one is {this}: continue it with its --n and --seed, or choose another "
-                "--out"
-            )
-    kept = []
+    kept, last = [], seed - 1
     for k, path in enumerate(files):
         m = DEMO_NAME.fullmatch(path.name)
-        if not m or int(m[1]) != k or m[2] != BAG_STATES[k % len(BAG_STATES)] or k >= n:
+        if not m or int(m[1]) != k or m[2] != BAG_STATES[k % len(BAG_STATES)]:
             break
-        kept.append((path, int(m[3])))
-    first_ok = not kept or seed <= kept[0][1] < seed + MAX_TRIES
-    if len(kept) < len(files) or not first_ok or not marker.exists():
+        if not last < int(m[3]) <= last + MAX_TRIES:  # the seed after the last, or a retry
+            break
+        last = int(m[3])
+        kept.append((path, last))
+    if len(kept) < len(files):
         raise ValueError(
-            f"out: {out} holds {len(files)} demo file(s) already ({files[0].name}, ...), not "
-            f"an interrupted collect of --n {n} --seed {seed}; expected an empty or new folder "
-            "(new demos would be mixed with these)"
+            f"out: {out} holds {len(files)} demo file(s) ({files[0].name}, ...) that are not "
+            f"those of a collect with --seed {seed}; expected an empty or new folder (new demos "
+            "would be mixed with these)"
+        )
+    if len(kept) > n:
+        raise ValueError(
+            f"out: {out} holds {len(kept)} demos of a collect with --seed {seed}, more than --n "
+            f"{n}; expected --n {len(kept)} or more, or another folder"
         )
     return kept
 
@@ -123,7 +118,7 @@ def collect(
     paths = [p for p, _ in kept]
     next_seed = kept[-1][1] + 1 if kept else seed
     if kept:
-        print(f"{out}: kept the {len(kept)} demos of an interrupted collect, {n - len(kept)} to go")
+        print(f"{out}: kept the {len(kept)} demos written before, {n - len(kept)} to go")
     env = UnzipEnv()
     bar = tqdm(total=n, initial=len(kept), desc="demos", disable=not progress_bar)
     for k in range(len(kept), n):
