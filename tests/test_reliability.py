@@ -1114,7 +1114,7 @@ def test_evaluate_and_fit_refusals_name_the_flags(argv, flag, monkeypatch, capsy
     import zipdpl.sim
 
     monkeypatch.setattr(zipdpl.sim, "UnzipEnv", _refuse("the simulator"))
-    assert evaluate_mod.main(["--stand-still", *argv]) == 2
+    assert evaluate_mod.main(["--checkpoint", str(SHIPPED), *argv]) == 2
     assert flag in capsys.readouterr().err
     if argv[0] in ("--warmup", "--workers"):  # not flags of fit
         return
@@ -1179,8 +1179,12 @@ def test_a_warmup_as_long_as_a_trial_and_a_negative_seed_are_refused(monkeypatch
     from zipdpl.research import alone
 
     monkeypatch.setattr(zipdpl.sim, "UnzipEnv", _refuse("the simulator"))
-    assert evaluate_mod.main(["--stand-still", "--warmup", "200"]) == 2
+    assert evaluate_mod.main(["--checkpoint", str(SHIPPED), "--warmup", "200"]) == 2
     assert "--warmup: expected fewer than a trial's 200 ticks, got 200" in capsys.readouterr().err
+    for flag in (["--warmup", "5"], ["--no-command-offset"], ["--allow-other-scene"]):
+        with pytest.raises(SystemExit):  # the baseline has no policy that they would set
+            evaluate_mod.main(["--stand-still", *flag])
+        assert f"{flag[0]}: a setting of a checkpoint's policy" in capsys.readouterr().err
     with pytest.raises(ValueError, match="warmup_ticks: expected fewer than a trial's 200"):
         demo_mod.demo(SHIPPED, "not-made", warmup_ticks=500)
     with pytest.raises(ValueError, match="seed: expected an integer >= 0, got -1"):

@@ -534,6 +534,14 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     from zipdpl.sim.expert import StandStill
 
+    policy_flags = {
+        "--warmup": a.warmup is not None,
+        "--no-command-offset": a.no_command_offset,
+        "--allow-other-scene": a.allow_other_scene,
+    }
+    typed = [flag for flag, on in policy_flags.items() if on]
+    if a.stand_still and typed:  # flags of a checkpoint's policy: the baseline has none
+        p.error(f"{typed[0]}: a setting of a checkpoint's policy; --stand-still has none")
     return run_trials(a, StandStill() if a.stand_still else a.checkpoint)
 
 
