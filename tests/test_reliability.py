@@ -237,6 +237,8 @@ def test_reproduce_checks_seeds_and_workers_before_collecting(tmp_path, monkeypa
         (["--trials", "0"], "--trials"),
         (["train", "--device", "gpu"], "--device: expected 'auto', 'cpu' or 'cuda'"),
         (["model", "--device", "cuda"], "--device: only bench train"),
+        (["model", "--checkpoint", "TEXT"], "--checkpoint: bench policy and bench eval run"),
+        (["train", "--checkpoint", "TEXT"], "--checkpoint: bench policy and bench eval run"),
     ],
 )
 def test_bench_refuses_its_flags_before_any_benchmark(argv, named, tmp_path, monkeypatch, capsys):

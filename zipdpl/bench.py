@@ -410,7 +410,12 @@ def check_args(args) -> None:
     checked), the JSON output path, the --set settings (bench train)."""
     for name in ("trials", "repeats", "sequences", "steps", "batch", "threads"):
         check_int(f"--{name}", getattr(args, name))
-    if args.checkpoint is not None and args.what in ("all", "policy", "eval"):
+    if args.checkpoint is not None and args.what not in ("all", "policy", "eval"):
+        raise ValueError(
+            f"--checkpoint: bench policy and bench eval run a checkpoint, not bench {args.what} "
+            "(it times a fresh model)"
+        )
+    if args.checkpoint is not None:
         from zipdpl.checkpoint import load_checkpoint
 
         load_checkpoint(args.checkpoint)
