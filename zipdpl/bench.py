@@ -362,7 +362,7 @@ def main(argv=None) -> int:
             try:
                 check_writable("--json", args.json)
             except ValueError as e:
-                parser.error(as_flag(str(e), parser_flags(parser)))
+                parser.error(str(e))
         _write_json(args.json, sim_bench.run(rest))
         return 0
     if rest:

@@ -248,7 +248,7 @@ def main(argv: list[str] | None = None) -> int:
             a.checkpoint, a.out, a.seed, max_ticks, html=not a.no_html, warmup_ticks=a.warmup
         )
     except ValueError as e:
-        flags = parser_flags(p, warmup_ticks="--warmup", max_ticks="--max-ticks")
+        flags = parser_flags(p, warmup_ticks="--warmup")
         print(f"zipdpl demo: {as_flag(str(e), flags)}", file=sys.stderr)
         return 2
     ok = sum(s["success"] for s in res["trials"].values())

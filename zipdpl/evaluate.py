@@ -49,7 +49,7 @@ from tqdm import tqdm
 import zipdpl
 from zipdpl.atomic import atomic_path, check_distinct, check_writable
 from zipdpl.checks import check_int
-from zipdpl.cli import as_flag
+from zipdpl.cli import as_flag, parser_flags
 from zipdpl.fastmode import flag_or_pick
 from zipdpl.jobs import JobsFailed, add_cluster_argument
 from zipdpl.sim.bag_states import BAG_STATES, check_states
@@ -218,8 +218,10 @@ def evaluate(
             bar.update(1)
     bar.close()
     if failed:  # every other trial ran to its end: they are kept, not lost
-        kept = keep_results({"checkpoint": path, "complete": False, "rows": rows,
-                             "failed": [f"{d.label}: {d.error}" for d in failed]})  # fmt: skip
+        failures = [f"{d.label}: {d.error}" for d in failed]
+        kept = keep_results(
+            {"checkpoint": path, "complete": False, "rows": rows, "failed": failures}
+        )
         where = f"kept in {kept}" if kept else "lost (no file could be written)"
         first = failed[0]
         raise JobsFailed(
@@ -469,15 +471,12 @@ def add_trial_arguments(p: argparse.ArgumentParser):
     )
 
 
-TRIAL_FLAGS = {
-    "trials": "--trials",
-    "seed": "--seed",
-    "workers": "--workers",
-    "states": "--states",
-    "max_ticks": "--max-ticks",
-    "warmup_ticks": "--warmup",
-}
-"""``evaluate``'s parameters as the flags of ``add_trial_arguments``: a refusal names the flag."""
+def _trial_flags() -> dict[str, str]:
+    """``evaluate``'s parameters as the flags of ``add_trial_arguments`` (a refusal names the
+    flag): their dests, and ``warmup_ticks`` as --warmup."""
+    p = argparse.ArgumentParser(add_help=False)
+    add_trial_arguments(p)
+    return parser_flags(p, warmup_ticks="--warmup")
 
 
 def run_trials(a: argparse.Namespace, source, prog: str = "evaluate", **evaluate_kw) -> int:
@@ -508,7 +507,7 @@ def run_trials(a: argparse.Namespace, source, prog: str = "evaluate", **evaluate
             **evaluate_kw,
         )
     except ValueError as e:
-        print(f"zipdpl {prog}: {as_flag(str(e), TRIAL_FLAGS)}", file=sys.stderr)
+        print(f"zipdpl {prog}: {as_flag(str(e), _trial_flags())}", file=sys.stderr)
         return 2
     except JobsFailed as e:  # a trial raised: the message names it and where the others are
         print(f"zipdpl {prog}: {e}", file=sys.stderr)

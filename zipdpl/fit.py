@@ -51,7 +51,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from zipdpl.checks import check_int
-from zipdpl.cli import as_flag
+from zipdpl.cli import as_flag, parser_flags
 from zipdpl.predictions import as_numpy, format_predictions, pool, prediction_errors
 from zipdpl.sim.bag_states import BAG_STATES, check_states
 
@@ -286,8 +286,7 @@ def main(argv: list[str] | None = None) -> int:
             hold_frame=a.hold_frame,
         )
     except (ValueError, FileNotFoundError) as e:
-        flags = {"seed": "--seed", "trials": "--trials", "states": "--states", "skip": "--skip"}
-        p.error(as_flag(str(e), flags))
+        p.error(as_flag(str(e), parser_flags(p)))
     print(format_fit(res))
     if a.json:
         from zipdpl.atomic import write_text

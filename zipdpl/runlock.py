@@ -16,7 +16,8 @@ import fcntl
 import os
 import threading
 from contextlib import contextmanager
-from pathlib import Path
+
+from zipdpl.atomic import check_folder
 
 _held: dict[str, list] = {}  # folder -> [fd, depth, thread]: the locks this process holds
 _guard = threading.Lock()  # around ``_held``
@@ -29,10 +30,9 @@ class RunFolderBusy(ValueError):
 @contextmanager
 def run_lock(folder):
     """Hold the lock of run folder ``folder`` (made if missing) while the block runs, or raise
-    ``RunFolderBusy`` at once if another process holds it."""
-    folder = Path(folder)
-    if folder.exists() and not folder.is_dir():
-        raise ValueError(f"--out {folder} is a file; expected a run folder")
+    ``RunFolderBusy`` at once if another process holds it. A folder that cannot be made or
+    written in (a file, /proc, no permission) is refused first, as ``--out``."""
+    folder = check_folder("--out", folder)
     folder.mkdir(parents=True, exist_ok=True)
     key = os.path.realpath(folder)
     me = threading.get_ident()

@@ -49,7 +49,7 @@ import torch
 from tqdm import tqdm
 
 import zipdpl
-from zipdpl.atomic import atomic_path, cannot_write_in, check_folder, write_text
+from zipdpl.atomic import atomic_path, write_text
 from zipdpl.checkpoint import (
     RUN_CHECKPOINT,
     averaged_epochs,
@@ -272,9 +272,8 @@ def train(
     """
     hooks = Hooks() if hooks is None else hooks
     check_config(tc)
-    out = check_folder("--out", tc.out)  # before the lock makes it
-    with run_lock(out):  # one training writes a run folder at a time (zipdpl/runlock.py)
-        _check_writable(out)
+    out = Path(tc.out)
+    with run_lock(out):  # one training writes a run folder at a time; it checks the folder first
         ckpt_path, log_path = out / RUN_CHECKPOINT, out / LOG
         device = _setup(tc)
         train_set, val_set = _datasets(tc)
@@ -417,12 +416,6 @@ def check_config(tc: TrainConfig):
     tc.model_config()  # the variant and its overrides
 
 
-def _check_writable(out: Path):
-    why = cannot_write_in(out)
-    if why:
-        raise ValueError(f"--out {out}: {why}")
-
-
 def _setup(tc: TrainConfig) -> torch.device:
     """The device and the CPU's settings for the run."""
     device = pick_device(tc.device)
@@ -441,7 +434,7 @@ def _datasets(tc: TrainConfig) -> tuple:
         raise ValueError(
             f"window: {tc.window} ticks is longer than the demos ({train_set.length} ticks)"
         )
-    joints, demo_joints = tc.model_config().joints, train_set._joints.shape[-1]
+    joints, demo_joints = tc.model_config().joints, len(train_set.bounds.joints_lo)
     if joints != demo_joints:
         raise ValueError(
             f"joints: the model takes {joints} joints, the demos in {tc.data} have {demo_joints}"

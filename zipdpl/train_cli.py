@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 
 import zipdpl
-from zipdpl.atomic import check_folder, check_writable
+from zipdpl.atomic import check_writable
 from zipdpl.checkpoint import RELEASE_WEIGHTS, RUN_CHECKPOINT, load_checkpoint, release_checkpoint
 from zipdpl.cli import as_flag, parser_flags
 from zipdpl.fastmode import say
@@ -174,15 +174,15 @@ def config_from_args(argv, p: argparse.ArgumentParser | None = None):
         tc = TrainConfig(overrides=overrides, **fields)
         check_config(tc)
     except (TypeError, ValueError) as e:
-        p.error(_as_flag(str(e), overrides))
+        p.error(_as_flag(str(e), overrides, p))
     return tc, a
 
 
-def _as_flag(message: str, overrides: dict) -> str:
-    """A config error as the flag the user typed: "seed: ..." -> "--seed: ..."; a ModelConfig
-    field as "--set FIELD=...: ..."; the demos' split ("val: ...") as --val."""
-    flags = {f.name: "--" + f.name.replace("_", "-") for f in dataclasses.fields(TrainConfig)}
-    flags["val"] = "--val"  # split_demos's name for val_demos
+def _as_flag(message: str, overrides: dict, p=None) -> str:
+    """A refusal as the flag the user typed: "seed: ..." -> "--seed: ..." (the flags of ``p``,
+    ``parser()`` or a study's); a ModelConfig field as "--set FIELD=...: ..."; the demos' split
+    ("val: ...") as --val."""
+    flags = parser_flags(p if p is not None else parser(), val="--val")
     return as_flag(message, {**flags, **{k: f"--set {k}={v}" for k, v in overrides.items()}})
 
 
@@ -232,7 +232,6 @@ def main(argv: list[str] | None = None, hooks: Hooks | None = None, p=None, make
                 f"--release-weights {a.release_weights}: says which weights --release writes; "
                 "expected --release PATH beside it"
             )
-        check_folder("--out", out)  # before the lock makes it
         with run_lock(out):  # held from the folder's check to the run's end (zipdpl/runlock.py)
             if not a.resume:
                 check_fresh_run(out, a.overwrite)
@@ -259,8 +258,7 @@ def main(argv: list[str] | None = None, hooks: Hooks | None = None, p=None, make
         print(f"{command}: {e}; {_kept(ckpt_path)}", file=sys.stderr)
         return 1
     except ValueError as e:
-        flags = parser_flags(p) if p is not None else {}  # a study's own flags
-        print(f"{command}: {as_flag(_as_flag(str(e), tc.overrides), flags)}", file=sys.stderr)
+        print(f"{command}: {_as_flag(str(e), tc.overrides, p)}", file=sys.stderr)
         return 2
     print(f"trained {tc.name()} for {tc.epochs} epochs in {time.time() - t:.0f} s; wrote {path}")
     rows = read_log(Path(path).parent / LOG)

@@ -35,7 +35,6 @@ import sys
 import numpy as np
 
 from zipdpl.checks import check_number
-from zipdpl.cli import as_flag, parser_flags
 
 
 def check_beta(beta, name: str = "beta"):
@@ -96,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         check_beta(a.beta, "--beta")
     except ValueError as e:
-        print(f"zipdpl smoothing: {as_flag(str(e), parser_flags(p))}", file=sys.stderr)
+        print(f"zipdpl smoothing: {e}", file=sys.stderr)  # check_beta names --beta
         return 2
     wrapper = functools.partial(SmoothedPolicy, beta=a.beta)
     return run_trials(a, a.checkpoint, "smoothing", policy_wrapper=wrapper)

@@ -28,6 +28,7 @@ from tqdm import tqdm
 
 from zipdpl.atomic import check_folder, write_text
 from zipdpl.checks import check_int, check_seed
+from zipdpl.cli import as_flag, parser_flags
 from zipdpl.data import COLLECTING, demo_files, save_demo
 from zipdpl.sim.bag_states import BAG_STATES
 from zipdpl.sim.env import EPISODE_TICKS, SCENE_VERSION, UnzipEnv
@@ -145,15 +146,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=Path("data/demos"), help="output folder")
     p.add_argument("--seed", type=int, default=0, help="seed of the first demo")
     a = p.parse_args(argv)
-    try:  # before the first episode, naming the flag
-        check_int("--n", a.n, 1, what="demos")
-        check_seed("--seed", a.seed, a.n * MAX_TRIES)
-        check_folder("--out", a.out)
-        _kept_demos(a.out, a.n, a.seed)
-    except ValueError as e:
-        p.error(str(e).replace("out: ", "--out: ", 1))
     t = time.time()
-    paths = collect(a.n, a.out, a.seed)
+    try:  # collect refuses its arguments before the first episode; named here as the flags
+        paths = collect(a.n, a.out, a.seed)
+    except ValueError as e:
+        p.error(as_flag(str(e), parser_flags(p)))
     print(f"wrote {len(paths)} demos to {a.out} in {time.time() - t:.0f} s")
     return 0
 
